@@ -18,7 +18,7 @@ from kbgrasp import __version__
 from kbgrasp.errors import UserError
 
 # Subcommand modules under kbgrasp.cli, in the order ``--help`` lists them.
-SUBCOMMANDS: tuple[str, ...] = ()
+SUBCOMMANDS: tuple[str, ...] = ("knife",)
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
