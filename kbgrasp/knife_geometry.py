@@ -85,7 +85,7 @@ class KnifeGeometry:
 
     Attributes:
         dims: the requested bounding box.
-        mesh: watertight visual mesh, bbox = dims.
+        mesh: watertight visual mesh, bbox = dims (shared: copy it before changing it).
         blade_thickness: steel blade thickness along y.
         blade_x: (heel, tip) x of the blade; the heel is the bolster's front face.
         straight_edge_x: x range where the edge is straight at z = -W/2 (goes into the foam slot).
@@ -170,7 +170,9 @@ def _slab(profile: shapely.geometry.Polygon, thickness: float) -> trimesh.Trimes
     return trimesh.creation.extrude_polygon(profile, thickness, transform=to_knife, mid_plane=True)
 
 
-def _blade_boxes(heel: float, belly: float, tip: float, edge_z: float, spine_z: float, half_t: float) -> list[CollisionBox]:
+def _blade_boxes(
+    heel: float, belly: float, tip: float, edge_z: float, spine_z: float, half_t: float
+) -> list[CollisionBox]:
     """Blade as thin boxes: one over the straight edge, then strips whose bottoms track the curve."""
     boxes = [_box("blade_0", "blade", (heel, -half_t, edge_z), (belly, half_t, spine_z))]
     # Strip boundaries where the edge has risen by 2 * tolerance; each strip's bottom is the
@@ -186,8 +188,10 @@ def _blade_boxes(heel: float, belly: float, tip: float, edge_z: float, spine_z: 
 
 
 def _box(name: str, part: str, lo: tuple[float, ...], hi: tuple[float, ...]) -> CollisionBox:
+    """The box spanning corners ``lo`` and ``hi``."""
     lo_a, hi_a = np.array(lo, dtype=float), np.array(hi, dtype=float)
-    return CollisionBox(name, part, tuple((lo_a + hi_a) / 2), tuple((hi_a - lo_a) / 2))
+    pos, half = (lo_a + hi_a) / 2, (hi_a - lo_a) / 2
+    return CollisionBox(name, part, tuple(pos.tolist()), tuple(half.tolist()))
 
 
 def build_knife(dims: KnifeDims) -> KnifeGeometry:
@@ -233,7 +237,8 @@ def build_knife(dims: KnifeDims) -> KnifeGeometry:
         *_blade_boxes(heel, belly, tip, edge_z, spine_z, half_t),
         _box("bolster", "bolster", (bolster_back, -bolster_thickness / 2, handle_z[0]),
              (heel, bolster_thickness / 2, handle_z[1])),
-        _box("handle_0", "handle", (butt, -thickness / 2, handle_z[0]), (bolster_back, thickness / 2, handle_z[1])),
+        _box("handle_0", "handle", (butt, -thickness / 2, handle_z[0]),
+             (bolster_back, thickness / 2, handle_z[1])),
     )
     com.setflags(write=False)
     inertia.setflags(write=False)

@@ -174,22 +174,24 @@ def test_collision_pieces_are_labelled_boxes_inside_the_bbox(preset):
     assert {box.part for box in preset.collision} == set(kg.PARTS)
     assert preset.collision_names("bolster") == ("bolster",)
     assert preset.collision_names("handle") == ("handle_0",)
-    assert preset.collision_names("blade") == tuple(f"blade_{i}" for i in range(len(preset.collision_names("blade"))))
+    blades = preset.collision_names("blade")
+    assert blades == tuple(f"blade_{i}" for i in range(len(blades)))
     with pytest.raises(ValueError, match="unknown knife part"):
         preset.collision_names("tang")
     bounds = expected_bounds(preset.dims)
+    thickness = {"blade": preset.blade_thickness, "bolster": preset.bolster_thickness,
+                 "handle": preset.handle_thickness}
     for box in preset.collision:
         assert min(box.half_size) > 0
         assert np.all(box.bounds[0] >= bounds[0] - 1e-12) and np.all(box.bounds[1] <= bounds[1] + 1e-12)
-        half_y = {"blade": preset.blade_thickness, "bolster": preset.bolster_thickness, "handle": preset.handle_thickness}
-        assert box.half_size[1] == pytest.approx(half_y[box.part] / 2)
+        assert box.half_size[1] == pytest.approx(thickness[box.part] / 2)
 
 
 def test_blade_boxes_follow_the_edge_within_tolerance(preset):
     blades = [box for box in preset.collision if box.part == "blade"]
     x_ranges = np.array([box.bounds[:, 0] for box in blades])
     np.testing.assert_allclose(x_ranges[1:, 0], x_ranges[:-1, 1], atol=1e-12)  # contiguous strips
-    assert x_ranges[0, 0] == pytest.approx(preset.blade_x[0]) and x_ranges[-1, 1] == pytest.approx(preset.blade_x[1])
+    np.testing.assert_allclose([x_ranges[0, 0], x_ranges[-1, 1]], preset.blade_x, atol=1e-12)
     for box in blades:
         assert box.bounds[1, 2] == pytest.approx(preset.spine_z)
         x = np.linspace(*box.bounds[:, 0], 40)
