@@ -1,0 +1,269 @@
+"""The codebook Omega^c (Section IV-C): selection (eq 13), update (Section V-B), storage.
+
+A code is a leaf of the four-layer tree with its ancestors: (omega^T, omega^D, omega^O,
+omega^G), laid out in the columns of psi, plus the member candidates it summarises.
+
+Selection. Eq 13 picks the code nearest to (task, dims, quat) over (T, D, O), in the
+units of psi (D in cm, O a unit quaternion). We restrict it to the codes under the task
+neuron nearest to the requested task bits: a grasp learned for another task is never
+returned, which plain eq 13 would do for a knife whose dims are more than 1 cm from every
+code of its task. The O term is sign-invariant, min(|q - o|, |q + o|) (q ~ -q).
+
+Storage. ``to_dict``/``from_dict`` give plain arrays plus JSON-able parameters (for the
+knowledge base); ``to_bytes``/``from_bytes`` and ``save``/``load`` an .npz of the same,
+bit-exact. Each carries ``SCHEMA``; any other schema is refused.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from kbgrasp import psi
+from kbgrasp.som import checks
+from kbgrasp.som.distance import canonical_sign
+from kbgrasp.som.layers import LayerSpec, Node, TreeSpec, build, refit
+from kbgrasp.tasks import Task
+
+SCHEMA = "kbgrasp.codebook/1"
+
+
+def _slice_to_list(s: slice) -> list[int]:
+    return [int(s.start), int(s.stop)]
+
+
+def spec_to_dict(tree: TreeSpec) -> dict:
+    """TreeSpec as JSON-able values."""
+    layers = []
+    for layer in tree.layers:
+        d = asdict(layer)
+        d["columns"] = _slice_to_list(layer.columns)
+        layers.append(d)
+    return {"task": _slice_to_list(tree.task), "layers": layers,
+            "log_base": tree.log_base, "max_steps": tree.max_steps}
+
+
+def spec_from_dict(d: dict) -> TreeSpec:
+    """Inverse of :func:`spec_to_dict`."""
+    layers = tuple(LayerSpec(**{**layer, "columns": slice(*layer["columns"])}) for layer in d["layers"])
+    return TreeSpec(slice(*d["task"]), layers, float(d["log_base"]), int(d["max_steps"]))  # type: ignore[arg-type]
+
+
+def validate_rows(X: object, tree: TreeSpec, width: int, name: str = "X") -> np.ndarray:
+    """Candidate rows checked for the network: width, finite, binary task bits, unit quaternions."""
+    A = checks.as_data(X, name, width=width).copy()
+    bits = A[:, tree.task]
+    if not np.all((bits == 0) | (bits == 1)):
+        raise ValueError(f"{name}: task bits (columns {tree.task.start}..{tree.task.stop - 1}) must be 0 or 1")
+    o = tree.layers[1].columns
+    norm = np.linalg.norm(A[:, o], axis=1)
+    if np.any(np.abs(norm - 1.0) > 1e-6):
+        raise ValueError(f"{name}: orientation (columns {o.start}..{o.stop - 1}) must be unit quaternions")
+    A[:, o] = canonical_sign(A[:, o] / norm[:, None])
+    return A
+
+
+class Codebook:
+    """Omega^c: the codes of a fitted :class:`~kbgrasp.som.network.LayeredNetwork`.
+
+    Attributes
+    ----------
+    X : (N, width) every member candidate, in the order they were learned.
+    codes : (J^c, width) each code's connected neurons in psi's columns.
+    grasps : (J^c, |G|) omega^G of each code, what is executed.
+    code_of_row : (N,) the code each candidate belongs to.
+    """
+
+    def __init__(self, X: np.ndarray, roots: list[Node], tree: TreeSpec) -> None:
+        self.X = X
+        self.roots = roots
+        self.tree = tree
+        self._flatten()
+
+    # -- structure -------------------------------------------------------------------
+    @property
+    def width(self) -> int:
+        return self.X.shape[1]
+
+    @property
+    def n_codes(self) -> int:
+        return self.codes.shape[0]
+
+    def _paths(self) -> list[tuple[Node, ...]]:
+        return [(t, d, o, g) for t in self.roots for d in t.children for o in d.children for g in o.children]
+
+    def _flatten(self) -> None:
+        t_cols, (d_spec, o_spec, g_spec) = self.tree.task, self.tree.layers
+        paths = self._paths()
+        codes = np.zeros((len(paths), self.width))
+        code_of_row = np.full(self.X.shape[0], -1, dtype=np.intp)
+        task_of_code = np.empty(len(paths), dtype=np.intp)
+        for j, (t, d, o, g) in enumerate(paths):
+            codes[j, t_cols], codes[j, d_spec.columns] = t.weight, d.weight
+            codes[j, o_spec.columns], codes[j, g_spec.columns] = o.weight, g.weight
+            code_of_row[g.rows] = j
+            task_of_code[j] = next(k for k, r in enumerate(self.roots) if r is t)
+        self.codes, self.code_of_row = codes, code_of_row
+        self.grasps = codes[:, g_spec.columns]
+        self._task_values = np.stack([r.weight for r in self.roots])
+        self._by_task = [np.flatnonzero(task_of_code == k) for k in range(len(self.roots))]
+        self._dims = [codes[idx][:, d_spec.columns] for idx in self._by_task]
+        self._quats = [codes[idx][:, o_spec.columns] for idx in self._by_task]
+        self._task_of_code = task_of_code
+
+    def members(self, code: int) -> np.ndarray:
+        """Indices (into X) of the candidates summarised by ``code``."""
+        return np.flatnonzero(self.code_of_row == code)
+
+    # -- selection (eq 13) -------------------------------------------------------------
+    def _task_bits(self, task: object) -> np.ndarray:
+        if isinstance(task, (Task, str)):
+            if self.tree.task.stop - self.tree.task.start != psi.TASK_BITS:
+                raise ValueError("a Task name needs the psi task layout; give the task bits instead")
+            return psi.task_code(Task(task))
+        bits = np.asarray(task, dtype=float).reshape(-1)
+        if bits.size != self.tree.task.stop - self.tree.task.start:
+            raise ValueError(f"task must have {self.tree.task.stop - self.tree.task.start} bit(s), got {bits.size}")
+        return bits
+
+    def select(self, task: object, dims: object, quat: object) -> int:
+        """beta* of eq 13: index of the code for ``task`` nearest to (dims [cm], quat (w,x,y,z))."""
+        t = self._task_bits(task)
+        d = np.asarray(dims, dtype=float)
+        q = np.asarray(quat, dtype=float)
+        if d.shape != (self._dims[0].shape[1],) or q.shape != (self._quats[0].shape[1],):
+            raise ValueError(f"dims must have {self._dims[0].shape[1]} and quat {self._quats[0].shape[1]} numbers")
+        qn = np.sqrt(q @ q)
+        if not (np.isfinite(qn) and qn > 0 and np.isfinite(d).all() and np.isfinite(t).all()):
+            raise ValueError("task, dims and quat must be finite, quat non-zero")
+        k = int(np.argmin(np.sum((self._task_values - t) ** 2, axis=1)))
+        diff = self._dims[k] - d
+        cost = np.einsum("ij,ij->i", diff, diff) + 2.0 - 2.0 * np.abs(self._quats[k] @ (q / qn))
+        return int(self._by_task[k][np.argmin(cost)])
+
+    def select_batch(self, tasks: object, dims: object, quats: object) -> np.ndarray:
+        """:meth:`select` for many queries: tasks (M, |T|) bits, dims (M, |D|), quats (M, |O|)."""
+        n_t = self.tree.task.stop - self.tree.task.start
+        T = checks.as_data(np.asarray(tasks, dtype=float).reshape(-1, n_t), "tasks")
+        D = checks.as_data(dims, "dims", width=self._dims[0].shape[1])
+        Q = checks.as_data(quats, "quats", width=self._quats[0].shape[1])
+        if not (T.shape[0] == D.shape[0] == Q.shape[0]):
+            raise ValueError(f"tasks, dims and quats differ in rows: {T.shape[0]}, {D.shape[0]}, {Q.shape[0]}")
+        qn = np.linalg.norm(Q, axis=1, keepdims=True)
+        if np.any(qn == 0):
+            raise ValueError("quats holds a zero quaternion")
+        Q = Q / qn
+        task_idx = np.argmin(((T[:, None, :] - self._task_values[None]) ** 2).sum(axis=2), axis=1)
+        out = np.empty(T.shape[0], dtype=np.intp)
+        for k, idx in enumerate(self._by_task):  # a loop over task neurons, not queries
+            rows = np.flatnonzero(task_idx == k)
+            Dk, Ok = self._dims[k], self._quats[k]
+            cost = (-2.0 * D[rows] @ Dk.T + np.einsum("ij,ij->i", Dk, Dk)[None]
+                    - 2.0 * np.abs(Q[rows] @ Ok.T))
+            out[rows] = idx[np.argmin(cost, axis=1)]
+        return out
+
+    # -- update (Section V-B) ---------------------------------------------------------------
+    def update(self, candidate: object) -> int:
+        """Learn one executed candidate (a psi row) and re-run the dynamics on its branch only.
+
+        The candidate joins the task group of its task bits (a new task starts a new branch);
+        inside it, each layer's dynamics are re-run warm-started from the current neurons,
+        and every sub-branch whose members did not change is kept as it was. Returns the
+        index of the code that now holds the candidate.
+        """
+        row = validate_rows(np.asarray(candidate, dtype=float).reshape(1, -1), self.tree, self.width, "candidate")
+        self.X = np.vstack([self.X, row])
+        n = self.X.shape[0] - 1
+        bits = row[0, self.tree.task]
+        for k, root in enumerate(self.roots):
+            if np.array_equal(root.weight, bits):
+                rows = np.append(root.rows, n)
+                self.roots[k] = Node(root.weight, rows, refit(self.X, rows, root.children, 1, self.tree))
+                break
+        else:
+            rows = np.array([n])
+            self.roots.append(Node(bits.copy(), rows, build(self.X, rows, 1, self.tree)))
+            self.roots.sort(key=lambda r: tuple(r.weight))
+        self._flatten()
+        return int(self.code_of_row[n])
+
+    # -- storage --------------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """Arrays (numpy) and JSON-able parameters; :meth:`from_dict` restores it exactly."""
+        out: dict = {"schema": SCHEMA, "spec": spec_to_dict(self.tree), "X": self.X}
+        layer_nodes: list[list[Node]] = [self.roots]
+        for depth in range(1, 4):
+            layer_nodes.append([c for n in layer_nodes[-1] for c in n.children])
+        for depth, nodes in enumerate(layer_nodes):
+            out[f"weights{depth + 1}"] = np.stack([n.weight for n in nodes])
+            out[f"n_children{depth + 1}"] = np.array([len(n.children) for n in nodes], dtype=np.int64)
+        leaf = np.full(self.X.shape[0], -1, dtype=np.int64)
+        for k, node in enumerate(layer_nodes[3]):
+            leaf[node.rows] = k
+        out["leaf_of_row"] = leaf
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Codebook":
+        """Rebuild a codebook from :meth:`to_dict` output; refuses another schema."""
+        schema = d.get("schema")
+        if schema != SCHEMA:
+            raise ValueError(f"codebook schema {schema!r} is not supported (expected {SCHEMA!r})")
+        try:
+            tree = spec_from_dict(d["spec"])
+            X = np.asarray(d["X"], dtype=float)
+            leaf = np.asarray(d["leaf_of_row"], dtype=np.intp)
+            nodes: list[Node] = []
+            for depth in range(4, 0, -1):
+                W = np.asarray(d[f"weights{depth}"], dtype=float)
+                counts = np.asarray(d[f"n_children{depth}"], dtype=np.intp)
+                if depth == 4:
+                    order = np.argsort(leaf, kind="stable")
+                    bounds = np.searchsorted(leaf[order], np.arange(W.shape[0] + 1))
+                    layer = [Node(W[k], order[bounds[k]:bounds[k + 1]]) for k in range(W.shape[0])]
+                else:
+                    ends = np.cumsum(counts)
+                    starts = ends - counts
+                    layer = [Node(W[k], np.sort(np.concatenate([c.rows for c in nodes[starts[k]:ends[k]]])),
+                                  nodes[starts[k]:ends[k]]) for k in range(W.shape[0])]
+                nodes = layer
+        except (KeyError, TypeError, IndexError) as exc:
+            raise ValueError(f"codebook data is incomplete or malformed: {exc}") from None
+        return cls(X, nodes, tree)
+
+    def to_bytes(self) -> bytes:
+        """The codebook as .npz bytes (no pickles), e.g. for a database BLOB."""
+        d = self.to_dict()
+        buf = io.BytesIO()
+        arrays = {k: v for k, v in d.items() if isinstance(v, np.ndarray)}
+        meta = json.dumps({"schema": d["schema"], "spec": d["spec"]})
+        np.savez(buf, meta=np.array(meta), **arrays)
+        return buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> "Codebook":
+        """Inverse of :meth:`to_bytes`."""
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as z:
+                d = {k: z[k] for k in z.files}
+            meta = json.loads(str(d.pop("meta")))
+        except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
+            raise ValueError(f"not a codebook file: {exc}") from None
+        return cls.from_dict({**d, **meta})
+
+    def save(self, path: str | Path) -> None:
+        """Write the codebook to ``path`` (.npz)."""
+        Path(path).write_bytes(self.to_bytes())
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Codebook":
+        """Read a codebook written by :meth:`save`."""
+        p = Path(path)
+        if not p.is_file():
+            raise ValueError(f"codebook file {str(p)!r} does not exist")
+        return cls.from_bytes(p.read_bytes())
