@@ -1,0 +1,202 @@
+"""The knife scene: WAM + BarrettHand on a table, a knife standing edge-down in a foam slot.
+
+World frame = the WAM base frame: origin at the centre of the mounting face, z up, x
+ahead. The table top is level with the mounting face (z = 0), the placement
+wam_reach.md found to reach every yaw for both tasks.
+
+The knife's yaw axis is the vertical through the heel of its edge, KNIFE_DISTANCE ahead
+of the J1 axis; yaw 0 points the tip along +x. The foam base is a static body turned
+with the knife: a block under the blade only (the handle overhangs its end, so a hand
+can wrap the handle from the side) with a slot whose walls squeeze the blade by 0.1 mm
+per side and whose bottom carries the straight part of the edge
+(foam_and_grasp_physics.md §1: holds at any yaw, pulls out with a few newtons). The foam
+is as tall as it needs to be to put the handle centre HANDLE_HEIGHT above the table,
+for every knife (the height the reach study assumed).
+
+Contact model (models/README.md says why): elliptic cones, impratio 10, condim 6 on
+hand pads and knife, NoSlip iterations as configured, implicitfast at 2 ms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from kbgrasp.knife import KnifeDims
+from kbgrasp.knife_geometry import KnifeGeometry, build_knife
+from kbgrasp.knife_model import knife_spec
+from kbgrasp.psi import yaw_quat
+from kbgrasp.robot import wam_bhand_spec
+
+KNIFE_PREFIX = "knife/"
+KNIFE_BODY = KNIFE_PREFIX + "knife"
+
+KNIFE_DISTANCE = 0.70  # [m] J1 axis to the knife's yaw axis (wam_reach.md §5)
+HANDLE_HEIGHT = 0.10  # [m] handle centre above the table top
+MIN_FOAM_HEIGHT = 0.03  # [m]
+SLOT_SQUEEZE = 0.00005  # [m] per side: slot gap = blade thickness - 2 x this
+FOAM_END_GAP = 0.002  # [m] from the bolster to the foam's end face
+FOAM_HALF_WIDTH = 0.04  # [m] across the blade
+TABLE_HALF = (0.7, 0.6, 0.025)  # [m]
+TABLE_CENTER_X = 0.4  # [m]
+
+# Contact values (models/README.md, "Contact settings").
+KNIFE_FRICTION = (1.0, 0.02, 0.001)
+FOAM_FRICTION = (0.3, 0.005, 0.0001)
+FOAM_SOLREF = (0.02, 1.0)
+FOAM_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
+OBJECT_CONTYPE, KNIFE_CONAFFINITY, SCENERY_CONAFFINITY = 1, 3, 2
+
+
+def slot_depth(dims: KnifeDims) -> float:
+    """[m] how deep the edge sits in the foam: 10 mm (the measured slot), less for
+    narrow blades so that a fingertip pinch still finds blade above the foam."""
+    return float(np.clip(0.25 * dims.width_cm / 100.0, 0.006, 0.010))
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """What varies between trials: the knife, its yaw and the solver settings."""
+
+    knife: KnifeDims
+    yaw_deg: float = 0.0
+    timestep: float = 0.002  # [s]
+    noslip_iterations: int = 3
+    impratio: float = 10.0
+    friction_scale: float = 1.0  # scales every friction coefficient (robustness studies)
+
+
+@dataclass(frozen=True)
+class KnifePlacement:
+    """Where the knife stands, in the world frame."""
+
+    geometry: KnifeGeometry
+    yaw_deg: float
+    pos: np.ndarray  # bbox centre [m]
+    quat: np.ndarray  # (w, x, y, z), rotation about +z by yaw
+    foam_top: float  # [m] above the table
+    slot_depth: float  # [m]
+
+    @property
+    def rotation(self) -> np.ndarray:
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, self.quat)
+        return mat.reshape(3, 3)
+
+    def to_world(self, point_in_knife: np.ndarray) -> np.ndarray:
+        return self.pos + self.rotation @ np.asarray(point_in_knife, dtype=float)
+
+
+@dataclass
+class Scene:
+    """A compiled scene and where its parts are."""
+
+    config: SceneConfig
+    model: mujoco.MjModel
+    placement: KnifePlacement
+    knife_geom_ids: dict[str, tuple[int, ...]] = field(default_factory=dict)  # by part
+
+    def new_data(self) -> mujoco.MjData:
+        """Fresh data with the arm at ``home``, fingers open, the knife in the foam."""
+        data = mujoco.MjData(self.model)
+        mujoco.mj_resetDataKeyframe(self.model, data, self.model.key("home").id)
+        mujoco.mj_forward(self.model, data)
+        return data
+
+
+def place_knife(dims: KnifeDims, yaw_deg: float) -> KnifePlacement:
+    geometry = build_knife(dims)
+    depth = slot_depth(dims)
+    handle_above_edge = geometry.handle_center[2] - geometry.edge_z
+    foam_top = max(MIN_FOAM_HEIGHT, HANDLE_HEIGHT - handle_above_edge + depth)
+    quat = yaw_quat(yaw_deg)
+    heel_x = geometry.blade_x[0]
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, quat)
+    # The yaw axis through the heel: bbox centre = axis point - R (heel_x, 0, 0).
+    centre_z = foam_top - depth - geometry.edge_z
+    pos = np.array([KNIFE_DISTANCE, 0.0, centre_z]) - rot.reshape(3, 3) @ np.array([heel_x, 0.0, 0.0])
+    return KnifePlacement(geometry, yaw_deg, pos, quat, foam_top, depth)
+
+
+def _add_table(world: mujoco.MjsBody) -> None:
+    hx, hy, hz = TABLE_HALF
+    world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, hz],
+                   pos=[TABLE_CENTER_X, 0.0, -hz], rgba=[0.55, 0.42, 0.3, 1])
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
+                   pos=[0, 0, -0.75], rgba=[0.3, 0.32, 0.35, 1])
+
+
+def _add_foam(world: mujoco.MjsBody, placement: KnifePlacement) -> list[mujoco.MjsGeom]:
+    """Foam base in the knife's yaw frame: a block under the slot bottom and two walls."""
+    g = placement.geometry
+    x0 = g.bolster_x[1] + FOAM_END_GAP
+    x1 = g.blade_x[1] + 0.01
+    gap = g.blade_thickness - 2 * SLOT_SQUEEZE
+    bottom = placement.foam_top - placement.slot_depth
+    foam = world.add_body(name="foam", pos=placement.to_world([0.5 * (x0 + x1), 0.0, 0.0]) * [1, 1, 0],
+                          quat=placement.quat)
+    half_x = 0.5 * (x1 - x0)
+    rgba = [0.85, 0.85, 0.6, 1]
+    geoms = [foam.add_geom(name="foam_base", type=mujoco.mjtGeom.mjGEOM_BOX,
+                           size=[half_x, FOAM_HALF_WIDTH, 0.5 * bottom], pos=[0, 0, 0.5 * bottom], rgba=rgba)]
+    wall_half_y = 0.5 * (FOAM_HALF_WIDTH - 0.5 * gap)
+    for side, name in ((1, "foam_wall_left"), (-1, "foam_wall_right")):
+        geoms.append(foam.add_geom(
+            name=name, type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[half_x, wall_half_y, 0.5 * placement.slot_depth],
+            pos=[0, side * (0.5 * gap + wall_half_y), bottom + 0.5 * placement.slot_depth], rgba=rgba))
+    return geoms
+
+
+def build_scene_spec(config: SceneConfig) -> tuple[mujoco.MjSpec, KnifePlacement]:
+    """The scene as an MjSpec (not compiled), and where the knife stands."""
+    spec = wam_bhand_spec()  # the robot at the world origin; the scene is built around it
+    spec.modelname = "kbgrasp_knife_scene"
+    opt = spec.option
+    opt.timestep = config.timestep
+    opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    opt.impratio = config.impratio
+    opt.noslip_iterations = config.noslip_iterations
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 720
+    spec.worldbody.add_light(name="top", pos=[0.5, 0, 2.0], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8])
+    spec.worldbody.add_camera(name="overview", pos=[1.6, -1.0, 0.9], xyaxes=[0.53, 0.85, 0, -0.3, 0.19, 0.93])
+
+    placement = place_knife(config.knife, config.yaw_deg)
+    _add_table(spec.worldbody)
+    scenery = _add_foam(spec.worldbody, placement) + [spec.geom("table"), spec.geom("floor")]
+    for geom in scenery:
+        geom.contype, geom.conaffinity = OBJECT_CONTYPE, SCENERY_CONAFFINITY
+    for geom in scenery[:3]:  # foam: its values win against the knife's (priority)
+        geom.priority = 1
+        geom.friction = np.array(FOAM_FRICTION) * [config.friction_scale, 1, 1]
+        geom.solref = FOAM_SOLREF
+        geom.solimp = FOAM_SOLIMP
+
+    knife = knife_spec(placement.geometry)
+    spec.attach(knife, frame=spec.worldbody.add_frame(pos=placement.pos, quat=placement.quat),
+                prefix=KNIFE_PREFIX)
+    for box in placement.geometry.collision:
+        geom = spec.geom(KNIFE_PREFIX + box.name)
+        geom.contype, geom.conaffinity = OBJECT_CONTYPE, KNIFE_CONAFFINITY
+        geom.condim = 6
+        geom.friction = np.array(KNIFE_FRICTION) * [config.friction_scale, 1, 1]
+
+    if config.friction_scale != 1.0:
+        for geom in spec.geoms:
+            if geom.name.startswith("hand/") and geom.contype:
+                geom.friction = np.array(geom.friction) * [config.friction_scale, 1, 1]
+    return spec, placement
+
+
+def build_scene(config: SceneConfig) -> Scene:
+    spec, placement = build_scene_spec(config)
+    model = spec.compile()
+    parts: dict[str, list[int]] = {}
+    for box in placement.geometry.collision:
+        parts.setdefault(box.part, []).append(model.geom(KNIFE_PREFIX + box.name).id)
+    return Scene(config, model, placement, {k: tuple(v) for k, v in parts.items()})
