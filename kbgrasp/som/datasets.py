@@ -9,26 +9,32 @@ import numpy as np
 
 from kbgrasp import psi
 
-# 2-D study: 7 dense square regions (30 uniform points each) on a hexagon of radius 0.25
-# around the centre of the unit square, and 4 sparse corner squares (4 points each).
+# 2-D study: 7 dense square regions (30 uniform points each), one at the centre of the
+# unit square and six on a hexagon of radius STUDY_RADIUS around it, and 4 sparse corner
+# squares (4 points each). These values were fixed before the first run and are kept;
+# benchmarks/som.py reports how the results move with the radius.
 STUDY_SIDE = 0.12
+STUDY_RADIUS = 0.25
 STUDY_DENSE_POINTS = 30
 STUDY_CORNER_POINTS = 4
-_HEX = [(0.5, 0.5)] + [
-    (0.5 + 0.25 * np.cos(np.deg2rad(a)), 0.5 + 0.25 * np.sin(np.deg2rad(a))) for a in range(0, 360, 60)
-]
-_CORNERS = [(STUDY_SIDE / 2, STUDY_SIDE / 2), (1 - STUDY_SIDE / 2, STUDY_SIDE / 2),
-            (STUDY_SIDE / 2, 1 - STUDY_SIDE / 2), (1 - STUDY_SIDE / 2, 1 - STUDY_SIDE / 2)]
-STUDY_CENTRES = np.array(_HEX + _CORNERS)
 
 
-def study_2d(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def study_centres(radius: float = STUDY_RADIUS) -> np.ndarray:
+    """Centres of the 11 regions: 7 dense (hexagon + centre), then the 4 corners."""
+    angles = np.deg2rad(np.arange(0, 360, 60))
+    hexagon = np.column_stack([0.5 + radius * np.cos(angles), 0.5 + radius * np.sin(angles)])
+    h = STUDY_SIDE / 2
+    corners = np.array([(h, h), (1 - h, h), (h, 1 - h), (1 - h, 1 - h)])
+    return np.vstack([[(0.5, 0.5)], hexagon, corners])
+
+
+def study_2d(seed: int = 0, radius: float = STUDY_RADIUS) -> tuple[np.ndarray, np.ndarray]:
     """Points (N x 2) in the unit square and region labels 0..10 (7..10 are the corners)."""
     rng = np.random.default_rng(seed)
     counts = [STUDY_DENSE_POINTS] * 7 + [STUDY_CORNER_POINTS] * 4
     labels = np.repeat(np.arange(len(counts)), counts)
     offsets = rng.uniform(-STUDY_SIDE / 2, STUDY_SIDE / 2, size=(labels.size, 2))
-    return STUDY_CENTRES[labels] + offsets, labels
+    return study_centres(radius)[labels] + offsets, labels
 
 
 # Knife-shaped grasp set: the 6 training knives of Table III [cm], 36 yaws, 2 tasks.

@@ -1,0 +1,164 @@
+"""The four-layer network: structure, selection (eq 13), update, storage, bad input."""
+
+import numpy as np
+import pytest
+
+from kbgrasp import psi
+from kbgrasp.som import SCHEMA, Codebook, LayeredNetwork
+from kbgrasp.som.datasets import TABLE_III_DIMS_CM, knife_like
+from kbgrasp.tasks import Task
+
+
+@pytest.fixture(scope="module")
+def knife():
+    return knife_like(seed=0)
+
+
+@pytest.fixture(scope="module")
+def network(knife):
+    return LayeredNetwork().fit(knife)
+
+
+def test_structure_of_the_432_set(knife, network):
+    cb = network.codebook_
+    assert [r.weight.tolist() for r in cb.roots] == [[0.0], [1.0]]
+    # the six knives are further apart than delta_max = 0.5 cm: one dims neuron per knife
+    for root in cb.roots:
+        dims = np.array(sorted(d.weight.tolist() for d in root.children))
+        assert np.allclose(dims, sorted(TABLE_III_DIMS_CM.tolist()))
+    assert (cb.code_of_row >= 0).all() and np.bincount(cb.code_of_row).sum() == len(knife)
+    for j in range(cb.n_codes):
+        rows = cb.members(j)
+        assert rows.size and np.all(knife[rows, psi.SLICE_T] == cb.codes[j, psi.SLICE_T])
+    assert network.n_codes_ == cb.n_codes == cb.codes.shape[0]
+
+
+def test_same_data_same_codebook_bit_for_bit(knife, network):
+    again = LayeredNetwork().fit(knife).codebook_
+    assert again.codes.tobytes() == network.codebook_.codes.tobytes()
+
+
+def test_select_returns_the_nearest_code_of_the_task(network):
+    cb = network.codebook_
+    q = psi.yaw_quat(20.0)
+    for task in Task:
+        j = cb.select(task, (29.5, 3.5, 1.7), q)
+        assert cb.codes[j, psi.SLICE_T].tolist() == list(psi.task_code(task))
+        assert np.allclose(cb.codes[j, psi.SLICE_D], [29.5, 3.4, 1.7])
+        same_task = np.flatnonzero(cb.codes[:, 0] == psi.task_code(task)[0])
+        cost = ((cb.codes[same_task, psi.SLICE_D] - [29.5, 3.5, 1.7]) ** 2).sum(1) + np.minimum(
+            ((cb.codes[same_task, psi.SLICE_O] - q) ** 2).sum(1), ((cb.codes[same_task, psi.SLICE_O] + q) ** 2).sum(1))
+        assert j == same_task[np.argmin(cost)]
+        assert cb.select(task, (29.5, 3.5, 1.7), -q) == j  # q and -q are the same rotation
+
+
+def test_select_never_crosses_tasks(network):
+    cb = network.codebook_
+    j = cb.select(Task.TOOL_USE, (45.0, 12.0, 4.0), psi.yaw_quat(0.0))  # far from every knife
+    assert cb.codes[j, 0] == 1.0
+
+
+def test_select_batch_equals_select(network):
+    cb = network.codebook_
+    rng = np.random.default_rng(0)
+    m = 200
+    tasks = rng.integers(0, 2, m).astype(float)
+    dims = TABLE_III_DIMS_CM[rng.integers(0, 6, m)] + rng.normal(0, 0.5, (m, 3))
+    quats = psi.canonical_quat(rng.normal(size=(m, 4)))
+    batch = cb.select_batch(tasks, dims, quats)
+    assert batch.tolist() == [cb.select([t], d, q) for t, d, q in zip(tasks, dims, quats)]
+
+
+def test_save_load_round_trip(tmp_path, network):
+    cb = network.codebook_
+    path = tmp_path / "codebook.npz"
+    cb.save(path)
+    back = Codebook.load(path)
+    assert back.codes.tobytes() == cb.codes.tobytes() and back.X.tobytes() == cb.X.tobytes()
+    assert np.array_equal(back.code_of_row, cb.code_of_row)
+    assert Codebook.from_dict(cb.to_dict()).codes.tobytes() == cb.codes.tobytes()
+    assert Codebook.from_bytes(cb.to_bytes()).select(Task.DELIVERY, (25, 2.5, 1.6), psi.yaw_quat(90)) == \
+        cb.select(Task.DELIVERY, (25, 2.5, 1.6), psi.yaw_quat(90))
+
+
+def test_other_schema_is_refused(tmp_path, network):
+    d = network.codebook_.to_dict()
+    d["schema"] = "kbgrasp.codebook/0"
+    with pytest.raises(ValueError, match="schema 'kbgrasp.codebook/0' is not supported"):
+        Codebook.from_dict(d)
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not a codebook file"):
+        Codebook.load(tmp_path / "junk.npz")
+    with pytest.raises(ValueError, match="does not exist"):
+        Codebook.load(tmp_path / "missing.npz")
+    assert SCHEMA.startswith("kbgrasp.codebook/")
+
+
+def test_update_touches_only_the_affected_branch(knife):
+    cb = LayeredNetwork().fit(knife).codebook_
+    other = cb.roots[0]  # delivery branch
+    before = {id(d): d for d in cb.roots[1].children}
+    cand = knife[300].copy()  # a tool-use candidate: same knife, a new execution
+    cand[psi.SLICE_G] += 0.01
+    code = cb.update(cand)
+    assert cb.roots[0] is other  # the other task is not re-run
+    assert code in range(cb.n_codes) and cb.X.shape[0] == len(knife) + 1
+    assert cb.code_of_row[-1] == code and cb.codes[code, 0] == 1.0
+    kept = [d for d in cb.roots[1].children if any(c is d.children for c in (b.children for b in before.values()))]
+    assert len(kept) == 5  # five of the six knives' sub-branches are reused as they were
+
+
+def test_update_with_a_novel_knife_grows_a_dims_neuron(knife):
+    cb = LayeredNetwork().fit(knife).codebook_
+    n_dims = len(cb.roots[0].children)
+    cand = knife[0].copy()
+    cand[psi.SLICE_D] = (21.1, 3.4, 1.5)  # Table IV novel knife 3
+    code = cb.update(cand)
+    assert len(cb.roots[0].children) == n_dims + 1
+    assert np.allclose(cb.codes[code, psi.SLICE_D], (21.1, 3.4, 1.5))
+    assert cb.select(Task.DELIVERY, (21.1, 3.4, 1.5), cand[psi.SLICE_O]) == code
+
+
+def test_any_task_width(knife):
+    # two task bits, as Section VI-B writes the tasks: (0,0) and (0,1)
+    X = np.column_stack([np.zeros(len(knife)), knife])
+    net = LayeredNetwork(task_slice=slice(0, 2), dims_slice=slice(2, 5), quat_slice=slice(5, 9),
+                         grasp_slice=slice(9, 25)).fit(X)
+    one_bit = LayeredNetwork().fit(knife)
+    assert net.n_codes_ == one_bit.n_codes_
+    assert np.array_equal(net.codebook_.codes[:, 1:], one_bit.codebook_.codes)
+    j = net.codebook_.select([0, 1], (29.6, 8.4, 2.8), psi.yaw_quat(0))
+    assert net.codebook_.codes[j, :2].tolist() == [0.0, 1.0]
+    with pytest.raises(ValueError, match="needs the psi task layout"):
+        net.codebook_.select(Task.DELIVERY, (29.6, 8.4, 2.8), psi.yaw_quat(0))
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda X: X[:, :23], "has 23 columns, expected 24"),
+    (lambda X: np.where(np.arange(24) == 5, np.nan, X), "NaN or inf"),
+    (lambda X: np.where(np.arange(24) == 0, 0.5, X), "task bits"),
+    (lambda X: np.where(np.arange(24) == 4, 2.0, X), "unit quaternions"),
+])
+def test_bad_candidates(knife, change, words):
+    with pytest.raises(ValueError, match=words):
+        LayeredNetwork().fit(change(knife[:20]))
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"dims_delta": (0.0, 0.1)}, "delta_max"), ({"grasp_delta": (1.0, -1.0)}, "delta_min"),
+    ({"sigma_k": (1.0, 0.0, 1.0)}, r"sigma_k\[layer 3\]"), ({"sigma_h0": (1.0, 1.0)}, "one value or three"),
+    ({"quat_slice": slice(5, 9)}, "O columns"), ({"log_base": 1.0}, "log_base"),
+])
+def test_bad_parameters(knife, kwargs, words):
+    with pytest.raises(ValueError, match=words):
+        LayeredNetwork(**kwargs).fit(knife[:20])
+
+
+def test_select_rejects_bad_queries(network):
+    cb = network.codebook_
+    with pytest.raises(ValueError, match="finite"):
+        cb.select(Task.DELIVERY, (np.nan, 3, 1), psi.yaw_quat(0))
+    with pytest.raises(ValueError, match="dims must have 3"):
+        cb.select(Task.DELIVERY, (3, 1), psi.yaw_quat(0))
+    with pytest.raises(ValueError, match="1 bit"):
+        cb.select([0, 1], (29, 3, 1), psi.yaw_quat(0))
