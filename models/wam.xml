@@ -1,8 +1,12 @@
 <!--
   Barrett WAM 7-DOF arm (no hand), Menagerie style.
 
-  Every number is traced in models/README.md ("WAM", derivation steps 1-9). Section references such as
+  Every number is traced in models/README.md ("WAM", derivation steps 1-11). Section references such as
   "facts 1.3" point to ../shared/reference/wam_barretthand_facts.md.
+
+  Control: position servos, ctrl = joint target [rad]. Actuator kv plus joint damping is 0.05 s x kp on every
+  joint, so a trajectory is followed 50 ms late but on its path; to remove the lag, command
+  ctrl = q_des + 0.05 * qdot_des (README step 7). Give an attached hand's bodies gravcomp="1" too.
 
   Frames: the base body's origin is the centre of the mounting face (z up, J1 axis along z). Each linkN body
   has its joint jN at its origin, rotating about local +z (facts 1.2, equal to the LB7 standard-DH chain
@@ -35,9 +39,10 @@
         <geom group="3" density="0"/>
       </default>
 
-      <!-- Drive groups (facts 1.4). Per-joint classes keep each joint's range, armature and torque limit next to
-           its servo gains. range = UM/LBcal hard stop minus 0.05 rad; ctrlrange = range; armature = reflected
-           rotor inertia; kp = libbarrett joint_position_control kp (raised where README step 7 says so);
+      <!-- Drive groups (facts 1.4): large = J1-J4 (1.49 N m motors), small = J5-J7 (wrist motors); the group holds
+           the passive joint damping. Per-joint classes keep each joint's range, armature and torque limit next to
+           its servo gains: range = UM/LBcal hard stop minus 0.05 rad (facts 1.3); ctrlrange = range; armature =
+           reflected rotor inertia; kp = libbarrett joint_position_control kp; kv = 0.05 s * kp - damping;
            forcerange = actuatorfrcrange = JHU URDF effort. -->
       <default class="large">
         <joint damping="0.5"/>
