@@ -24,6 +24,9 @@ POSITION_TOL = 5e-4  # [m]
 ORIENTATION_TOL = 5e-3  # [rad]
 LIMIT_MARGIN = 0.02  # [rad] solutions stay this far inside the joint ranges
 _DT = 0.05  # [s] pseudo time step of the differential IK iterations
+GOOD_MARGIN = 0.3  # [rad] solve_best stops at the first solution this far inside every limit
+_WRIST_SEEDS = ((0.0, 0.0), (0.0, 1.57), (0.0, -1.57), (1.0, 0.0), (-1.0, 0.0), (0.0, 2.9), (0.0, -2.9),
+                (-1.57, 1.57), (-1.57, -1.57))
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,7 @@ class PalmIK:
         self.model = _robot_model()
         self.max_iterations = max_iterations
         self._arm = arm_qpos_adr(self.model)
+        self._arm_joints = np.array([self.model.joint(f"j{i}").id for i in range(1, 8)])
         self._configuration = mink.Configuration(self.model)
         self._task = mink.FrameTask(PALM_SITE, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-4)
         self._posture = mink.PostureTask(self.model, cost=1e-3)
@@ -79,6 +83,32 @@ class PalmIK:
             if pos_err <= POSITION_TOL * 0.2 and rot_err <= ORIENTATION_TOL * 0.2:
                 break
         return IKResult(cfg.q[self._arm].copy(), pos_err, rot_err, iteration)
+
+    def solve_best(self, pos: np.ndarray, quat: np.ndarray) -> IKResult:
+        """The solution farthest from the joint limits over a fixed set of seeds.
+
+        Seeds: the ``home`` posture with J1 turned toward the target, combined with wrist
+        rolls (J7) and wrist yaws (J5) that cover the hand's roll about the approach axis.
+        Deterministic: the same target always gives the same answer.
+        """
+        home = self.model.key_qpos[self.model.key("home").id][self._arm]
+        low, high = self.model.jnt_range[self._arm_joints].T
+        best, best_margin = None, -np.inf
+        for j5, j7 in _WRIST_SEEDS:
+            seed = home.copy()
+            seed[0] = np.arctan2(pos[1], pos[0])
+            seed[4], seed[6] = j5, j7
+            result = self.solve(pos, quat, seed)
+            if not result.success:
+                if best is None or (not best.success and result.position_error < best.position_error):
+                    best = result
+                continue
+            margin = float(np.min(np.minimum(result.q - low, high - result.q)))
+            if margin > best_margin:
+                best, best_margin = result, margin
+            if margin > GOOD_MARGIN:
+                break
+        return best
 
     def palm_pose(self, q_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Forward kinematics: the palm site's world position and quaternion at ``q_arm``."""

@@ -1,0 +1,312 @@
+"""Execute a grasp on a knife in the scene and test what the task needs.
+
+A trial runs these stages (each can fail with a reason):
+
+1. ``reach``: IK puts the palm at the pre-grasp pose, ``approach_distance`` back along the
+   approach; the arm starts there at rest with the fingers preshaped.
+2. ``approach``: the palm moves straight to the grasp pose.
+3. ``close``: each finger closes at its speed until its strain gauge reaches its target or
+   it stalls (:class:`kbgrasp.hand.BarrettHandController`), then the grip settles.
+4. the protocol's stages (:mod:`kbgrasp.protocols`): lift out of the foam, carry, hold, cut...
+
+The knife's pose in the palm frame is taken as the reference when the lift starts; the
+protocols judge slip against it. A simulation fault (NaN, MuJoCo's instability warnings)
+fails the trial with its reason. Nothing here draws random numbers.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from kbgrasp.grasp import Grasp, pose_in_frame, rotation_angle
+from kbgrasp.hand import BarrettHandController, FingerState
+from kbgrasp.ik import PalmIK
+from kbgrasp.motion import JointPath, PathError, straight_path
+from kbgrasp.robot import HAND_PREFIX, PALM_SITE, arm_actuator_ids, arm_qpos_adr
+from kbgrasp.scene import KNIFE_BODY, Scene
+
+CONTROL_STEPS = 10  # physics steps per arm control update (20 ms at 2 ms)
+SETTLE_TIME = 0.2  # [s] at the pre-grasp pose
+APPROACH_TIME = 0.8  # [s]
+CLOSE_TIMEOUT = 2.0  # [s]
+SQUEEZE_TIME = 0.3  # [s] after the fingers stop
+APPROACH_PUSH_LIMIT = 0.005  # [m] the approach may move the knife this much at most
+# MuJoCo warnings that mean the simulation is no longer trustworthy.
+FAULT_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_CNSTRFULL,
+    mujoco.mjtWarning.mjWARN_CONTACTFULL,
+)
+
+
+class StageFailure(Exception):
+    """A stage's test failed; ``stage`` names it, the message says why."""
+
+    def __init__(self, stage: str, reason: str) -> None:
+        super().__init__(reason)
+        self.stage = stage
+        self.reason = reason
+
+
+@dataclass
+class TrialLog:
+    """Samples of the trial, one per control update, for recordings and plots."""
+
+    time: list[float] = field(default_factory=list)
+    stage: list[str] = field(default_factory=list)
+    qpos: list[np.ndarray] = field(default_factory=list)
+    strain: list[np.ndarray] = field(default_factory=list)
+    contacts: list[list[tuple[str, str, float, np.ndarray]]] = field(default_factory=list)
+
+
+@dataclass
+class TrialResult:
+    success: bool
+    stage: str  # the failed stage, or "done"
+    reason: str
+    metrics: dict[str, dict[str, float]]
+    warnings: dict[str, int]
+    sim_time: float  # [s]
+    wall_time: float  # [s]
+    step_time: float  # [s] wall time spent inside mj_step
+    measured_grasp: np.ndarray | None  # (16,) G as executed, None if the fingers never closed
+
+
+class Simulation:
+    """One trial's live state: model, data, hand controller and the measurements protocols use."""
+
+    def __init__(self, scene: Scene, log: TrialLog | None = None) -> None:
+        self.scene = scene
+        self.model = scene.model
+        self.data = scene.new_data()
+        self.hand = BarrettHandController(self.model, HAND_PREFIX)
+        self.ik = PalmIK()
+        self.log = log
+        self.stage = "reach"
+        self.metrics: dict[str, dict[str, float]] = {}
+        self.step_time = 0.0
+        self._arm_q = arm_qpos_adr(self.model)
+        self._arm_act = arm_actuator_ids(self.model)
+        self._knife = self.model.body(KNIFE_BODY).id
+        self._palm = self.model.site(PALM_SITE).id
+        geom_body = self.model.geom_bodyid
+        self._knife_geoms = np.flatnonzero(geom_body == self._knife)
+        self._hand_geoms = {i for i in range(self.model.ngeom) if self.model.geom(i).name.startswith(HAND_PREFIX)}
+        self._part_of = {gid: part for part, ids in scene.knife_geom_ids.items() for gid in ids}
+        self.reference: tuple[np.ndarray, np.ndarray] | None = None
+
+    # -- time stepping ----------------------------------------------------------------
+
+    def _step(self, n: int) -> None:
+        start = time.perf_counter()
+        mujoco.mj_step(self.model, self.data, nstep=n)
+        self.step_time += time.perf_counter() - start
+
+    def run(self, duration: float, path: JointPath | None = None, every_chunk=None) -> None:
+        """Step ``duration`` [s]; the arm follows ``path`` (started now) if given.
+
+        ``every_chunk(t)`` is called after each control chunk with the time since start.
+        """
+        dt = self.model.opt.timestep
+        chunks = max(1, int(round(duration / (dt * CONTROL_STEPS))))
+        for k in range(chunks):
+            if path is not None:
+                self.data.ctrl[self._arm_act] = path.at((k + 1) * CONTROL_STEPS * dt)
+            self._step(CONTROL_STEPS)
+            self._check_faults()
+            self._record()
+            if every_chunk is not None:
+                every_chunk((k + 1) * CONTROL_STEPS * dt)
+
+    def close_fingers(self, grasp: Grasp) -> dict[str, float]:
+        """Close until every finger holds (or the timeout); per-step clutch control."""
+        dt = self.model.opt.timestep
+        hand, data = self.hand, self.data
+        q_start = hand.inner_angles(data)
+        hand.close(grasp.finger_speed, grasp.strain_target)
+        coupled_time = np.zeros(3)
+        coupled_travel = np.zeros(3)
+        elapsed, k = 0.0, 0
+        while hand.closing and elapsed < CLOSE_TIMEOUT:
+            before = hand.inner_angles(data)
+            hand.update(data, dt)
+            self._step(1)
+            elapsed += dt
+            k += 1
+            moving = np.array([s is FingerState.COUPLED for s in hand.states().values()])
+            coupled_time += moving * dt
+            coupled_travel += moving * (hand.inner_angles(data) - before)
+            if k % CONTROL_STEPS == 0:
+                self._check_faults()
+                self._record()
+        if hand.closing:
+            raise StageFailure("close", f"fingers still closing after {CLOSE_TIMEOUT:.1f} s")
+        speed = np.divide(coupled_travel, coupled_time, out=np.zeros(3), where=coupled_time > 0)
+        return {"close_time": elapsed, **{f"f{i + 1}_q0": q for i, q in enumerate(q_start)},
+                **{f"f{i + 1}_speed": v for i, v in enumerate(speed)}}
+
+    def _check_faults(self) -> None:
+        if not np.all(np.isfinite(self.data.qpos)):
+            raise StageFailure(self.stage, "simulation fault: NaN in qpos")
+        for w in FAULT_WARNINGS:
+            if self.data.warning[w].number:
+                raise StageFailure(self.stage, f"simulation fault: MuJoCo warning {mujoco.mjtWarning(w).name}")
+
+    def _record(self) -> None:
+        if self.log is None:
+            return
+        self.log.time.append(float(self.data.time))
+        self.log.stage.append(self.stage)
+        self.log.qpos.append(self.data.qpos.copy())
+        self.log.strain.append(self.hand.strain(self.data))
+        self.log.contacts.append(self.knife_contacts())
+
+    # -- measurements ----------------------------------------------------------------
+
+    def arm_q(self) -> np.ndarray:
+        return self.data.qpos[self._arm_q].copy()
+
+    def arm_command(self) -> np.ndarray:
+        """The arm's current joint targets (where the servos are told to be)."""
+        return self.data.ctrl[self._arm_act].copy()
+
+    def move_palm(self, offset: np.ndarray, duration: float, every_chunk=None) -> None:
+        """Move the commanded palm pose by ``offset`` [m, world] in a straight line,
+        orientation held; starts from the commanded (not the sagging) pose so targets never jump."""
+        q = self.arm_command()
+        pos, quat = self.ik.palm_pose(q)
+        try:
+            path = straight_path(self.ik, q, pos, pos + np.asarray(offset, float), quat, duration)
+        except PathError as exc:
+            raise StageFailure(self.stage, str(exc)) from None
+        self.run(duration, path, every_chunk)
+
+    def set_arm(self, q: np.ndarray) -> None:
+        """Put the arm at ``q`` at rest, its servos holding there."""
+        self.data.qpos[self._arm_q] = q
+        self.data.qvel[:] = 0.0
+        self.data.ctrl[self._arm_act] = q
+        mujoco.mj_forward(self.model, self.data)
+
+    def palm_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.data.site_xpos[self._palm].copy(), self.data.site_xmat[self._palm].reshape(3, 3).copy()
+
+    def knife_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.data.xpos[self._knife].copy(), self.data.xmat[self._knife].reshape(3, 3).copy()
+
+    def knife_in_palm(self) -> tuple[np.ndarray, np.ndarray]:
+        return pose_in_frame(*self.knife_pose(), *self.palm_pose())
+
+    def palm_in_knife(self) -> tuple[np.ndarray, np.ndarray]:
+        return pose_in_frame(*self.palm_pose(), *self.knife_pose())
+
+    def set_reference(self) -> None:
+        """Remember the knife's pose in the palm frame (slip is measured from here)."""
+        self.reference = self.knife_in_palm()
+
+    def slip(self) -> tuple[float, float]:
+        """Knife motion in the hand since the reference: ([m] at the bbox centre, [rad])."""
+        pos, mat = self.knife_in_palm()
+        ref_pos, ref_mat = self.reference
+        return float(np.linalg.norm(pos - ref_pos)), rotation_angle(ref_mat, mat)
+
+    def knife_contacts(self) -> list[tuple[str, str, float, np.ndarray]]:
+        """Contacts on the knife: (knife part, other geom name, normal force [N], world position)."""
+        out = []
+        wrench = np.zeros(6)
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if g1 in self._part_of or g2 in self._part_of:
+                mine, other = (g1, g2) if g1 in self._part_of else (g2, g1)
+                mujoco.mj_contactForce(self.model, self.data, i, wrench)
+                out.append((self._part_of[mine], self.model.geom(other).name, float(wrench[0]), c.pos.copy()))
+        return out
+
+    def is_hand_geom(self, name: str) -> bool:
+        return name.startswith(HAND_PREFIX)
+
+    def measured_grasp(self, close_metrics: dict[str, float]) -> np.ndarray:
+        """G as executed: measured preshape, closing speeds, palm pose in the knife frame and gauges."""
+        pos, mat = self.palm_in_knife()
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, mat.flatten())
+        q0 = [close_metrics[f"f{i}_q0"] for i in (1, 2, 3)]
+        speed = [close_metrics[f"f{i}_speed"] for i in (1, 2, 3)]
+        return Grasp(tuple(q0), tuple(speed), tuple(pos), tuple(quat), tuple(self.hand.strain(self.data))).as_vector()
+
+    def warnings(self) -> dict[str, int]:
+        return {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(self.data.warning) if w.number}
+
+
+def execute(scene: Scene, grasp: Grasp, protocol, approach_distance: float = 0.08,
+            log: TrialLog | None = None) -> TrialResult:
+    """Run ``grasp`` on the scene's knife, then ``protocol(sim)`` (see :mod:`kbgrasp.protocols`)."""
+    wall_start = time.perf_counter()
+    sim = Simulation(scene, log)
+    measured = None
+    try:
+        _reach_and_grasp(sim, grasp, approach_distance)
+        measured = sim.measured_grasp(sim.metrics["close"])
+        sim.set_reference()
+        protocol(sim)
+        success, stage, reason = True, "done", ""
+    except StageFailure as failure:
+        success, stage, reason = False, failure.stage, failure.reason
+    return TrialResult(
+        success=success, stage=stage, reason=reason, metrics=sim.metrics, warnings=sim.warnings(),
+        sim_time=float(sim.data.time), wall_time=time.perf_counter() - wall_start,
+        step_time=sim.step_time, measured_grasp=measured,
+    )
+
+
+def _reach_and_grasp(sim: Simulation, grasp: Grasp, approach_distance: float) -> None:
+    placement = sim.scene.placement
+    rot = placement.rotation
+    grasp_pos = placement.to_world(grasp.palm_pos)
+    grasp_mat = rot @ grasp.palm_rotation
+    grasp_quat = np.zeros(4)
+    mujoco.mju_mat2Quat(grasp_quat, grasp_mat.flatten())
+    pre_pos = grasp_pos - approach_distance * grasp_mat[:, 2]
+
+    sim.stage = "reach"
+    result = sim.ik.solve_best(pre_pos, grasp_quat)
+    if not result.success:
+        raise StageFailure("reach", f"pre-grasp pose out of reach (IK error {result.position_error * 1000:.0f} mm, "
+                                    f"{np.degrees(result.orientation_error):.0f} deg)")
+    sim.set_arm(result.q)
+    sim.hand.preshape(sim.data, 0.0, grasp.finger_q0)
+    for finger in sim.hand.fingers.values():  # start preshaped: the fingers move before the arm
+        sim.data.qpos[finger.inner_qadr] = finger.inner_target
+        sim.data.qpos[finger.outer_qadr] = finger.outer_target
+    mujoco.mj_forward(sim.model, sim.data)
+    knife_start, _ = sim.knife_pose()
+    sim.run(SETTLE_TIME)
+
+    sim.stage = "approach"
+    try:
+        path = straight_path(sim.ik, result.q, pre_pos, grasp_pos, grasp_quat, APPROACH_TIME)
+    except PathError as exc:
+        raise StageFailure("approach", str(exc)) from None
+    sim.run(APPROACH_TIME, path)
+    palm_err = float(np.linalg.norm(sim.palm_pose()[0] - grasp_pos))
+    pushed = float(np.linalg.norm(sim.knife_pose()[0] - knife_start))
+    sim.metrics["approach"] = {"palm_error": palm_err, "knife_pushed": pushed}
+    if pushed > APPROACH_PUSH_LIMIT:
+        raise StageFailure("approach", f"the hand pushed the knife {pushed * 1000:.1f} mm before closing")
+
+    sim.stage = "close"
+    close = sim.close_fingers(grasp)
+    sim.run(SQUEEZE_TIME)
+    touching = {part for part, other, force, _ in sim.knife_contacts() if sim.is_hand_geom(other) and force > 0.1}
+    close["fingers_holding"] = float(sum(s is FingerState.HELD for s in sim.hand.states().values()))
+    close.update({f"strain_{i + 1}": s for i, s in enumerate(sim.hand.strain(sim.data))})
+    sim.metrics["close"] = close
+    if not touching:
+        raise StageFailure("close", "the closed hand does not touch the knife")
