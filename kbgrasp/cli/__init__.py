@@ -18,7 +18,7 @@ from kbgrasp import __version__
 from kbgrasp.errors import UserError
 
 # Subcommand modules under kbgrasp.cli, in the order ``--help`` lists them.
-SUBCOMMANDS: tuple[str, ...] = ("knife", "reproduce")
+SUBCOMMANDS: tuple[str, ...] = ("smoke", "knife", "reproduce")
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
