@@ -247,7 +247,9 @@ def build_urdf(
         if m.body_jntnum[b] == 1:
             jt = int(m.jnt_type[m.body_jntadr[b]])
             if jt in (mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_BALL):
-                raise ValueError(f"body {body_names[b]!r}: free and ball joints have no URDF form (fixed-base trees only)")
+                raise ValueError(
+                    f"body {body_names[b]!r}: free and ball joints have no URDF form (fixed-base trees only)"
+                )
     for j in range(m.njnt):
         used_joints.add(_name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}")
 
