@@ -30,6 +30,7 @@ from kbgrasp.som.layers import LayerSpec, Node, TreeSpec, build, refit
 from kbgrasp.tasks import Task
 
 SCHEMA = "kbgrasp.codebook/1"
+SELECT_CHUNK = 8192  # queries per block in select_batch
 
 
 def _slice_to_list(s: slice) -> list[int]:
@@ -161,10 +162,14 @@ class Codebook:
         out = np.empty(T.shape[0], dtype=np.intp)
         for k, idx in enumerate(self._by_task):  # a loop over task neurons, not queries
             rows = np.flatnonzero(task_idx == k)
-            Dk, Ok = self._dims[k], self._quats[k]
-            cost = (-2.0 * D[rows] @ Dk.T + np.einsum("ij,ij->i", Dk, Dk)[None]
-                    - 2.0 * np.abs(Q[rows] @ Ok.T))
-            out[rows] = idx[np.argmin(cost, axis=1)]
+            Dk2, Ok2 = -2.0 * self._dims[k].T, 2.0 * self._quats[k].T
+            norms = np.einsum("ij,ij->i", self._dims[k], self._dims[k])
+            for start in range(0, rows.size, SELECT_CHUNK):  # chunks stay in cache
+                r = rows[start:start + SELECT_CHUNK]
+                cost = D[r] @ Dk2
+                cost += norms
+                cost -= np.abs(Q[r] @ Ok2)
+                out[r] = idx[np.argmin(cost, axis=1)]
         return out
 
     # -- update (Section V-B) ---------------------------------------------------------------
