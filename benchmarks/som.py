@@ -24,7 +24,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "2")
 import numpy as np  # noqa: E402
 
 from kbgrasp import psi  # noqa: E402
-from kbgrasp.som import BLSOM, GrowthCapWarning, LayeredNetwork, init_gaussian_kernel  # noqa: E402
+from kbgrasp.som import GrowthCapWarning, LayeredNetwork, init_gaussian_kernel  # noqa: E402
 from kbgrasp.som.blsom import epoch  # noqa: E402
 from kbgrasp.som.datasets import TABLE_III_DIMS_CM, knife_like, study_2d  # noqa: E402
 from kbgrasp.som.study import run_study  # noqa: E402

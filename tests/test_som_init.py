@@ -24,7 +24,7 @@ def naive_gaussian_init(X, n, sigma):
             score = {}
             for i in free:
                 num = K[i, selected].mean()
-                others = [l for l in free if l != i]
+                others = [r for r in free if r != i]
                 den = K[i, others].mean() if others else 1.0
                 score[i] = num / den
         selected.append(min(free, key=lambda i: (score[i], i)))

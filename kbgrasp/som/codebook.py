@@ -114,7 +114,6 @@ class Codebook:
         self._by_task = [np.flatnonzero(task_of_code == k) for k in range(len(self.roots))]
         self._dims = [codes[idx][:, d_spec.columns] for idx in self._by_task]
         self._quats = [codes[idx][:, o_spec.columns] for idx in self._by_task]
-        self._task_of_code = task_of_code
 
     def members(self, code: int) -> np.ndarray:
         """Indices (into X) of the candidates summarised by ``code``."""

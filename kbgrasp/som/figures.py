@@ -46,7 +46,8 @@ def draw(study: dict, X: np.ndarray, labels: np.ndarray, out: Path) -> list[Path
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
     fig, axes = plt.subplots(1, 2, figsize=(9, 4.6))
-    for ax, key, name in ((axes[0], "fig5_growing", "(a) auto-growing"), (axes[1], "fig5_density", "(b) density-based")):
+    panels = ((axes[0], "fig5_growing", "(a) auto-growing"), (axes[1], "fig5_density", "(b) density-based"))
+    for ax, key, name in panels:
         _panel(ax, X, labels, [("neurons", w(key), "o")],
                f"{name}: {study[key]['neurons']} neurons, " + caption(key))
     fig.tight_layout()

@@ -17,10 +17,10 @@ import numpy as np
 
 from kbgrasp.som.blsom import BLSOM
 from kbgrasp.som.density import DensityGrowing
+from kbgrasp.som.distance import winners
 from kbgrasp.som.growing import GrowingSOM, GrowthCapWarning
 from kbgrasp.som.init import init_gaussian_kernel, init_kaufman
 from kbgrasp.som.metrics import adjusted_rand_index, quantization_error, regions_captured
-from kbgrasp.som.distance import winners
 
 
 @dataclass(frozen=True)
