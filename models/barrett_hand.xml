@@ -19,6 +19,9 @@
   Spread: F1 turns about -z and F2 about +z, so equal joint values mirror each other;
   an equality keeps f2_spread = f1_spread and one actuator drives f1_spread.
 
+  Gravity compensation (gravcomp="1" on every body) is delivered like the WAM's: the arm
+  carries the hand without sagging at the flange.
+
   Strain gauges: `*_strain` sensors read the torque the drive applies about each distal
   joint [N m], which at rest equals the external torque on the fingertip link (§2.6).
 -->
@@ -33,10 +36,13 @@
       </default>
       <!-- Every hand collider carries pad contact values: stiff (solref 4 ms) so a 2 mm blade
            is not pinched through, condim 6 (torsional + rolling friction) against twist, and
-           priority 2 so these values win against knife, foam and board (§3 pitfall 5). -->
+           priority 2 so these values win against knife, foam and board (§3 pitfall 5).
+           Rolling friction 2 mm (MuJoCo's default is 1 mm) stands for the few-mm contact patch
+           of a loaded pad; with 1 mm a narrow blade pinched near its spine rolled 5-9 deg in
+           3 s about the line of the three tip contacts (models/README.md). -->
       <default class="bhand_collision">
         <geom type="capsule" group="3" density="0" contype="2" conaffinity="1" condim="6" priority="2"
-          friction="1 0.02 0.001" solref="0.004 1" solimp="0.95 0.99 0.001" rgba="0.8 0.4 0.1 0.5"/>
+          friction="1 0.02 0.002" solref="0.004 1" solimp="0.95 0.99 0.001" rgba="0.8 0.4 0.1 0.5"/>
         <default class="bhand_pad">
           <geom rgba="0.9 0.6 0.2 0.6"/>
         </default>
@@ -60,7 +66,7 @@
   </default>
 
   <worldbody>
-    <body name="bhand" childclass="bhand">
+    <body name="bhand" gravcomp="1" childclass="bhand">
       <!-- Palm with the fixed F3 knuckle, BHMP mass properties (§2.5). -->
       <inertial pos="0.00005 -0.00446 0.03727" mass="0.60858"
         fullinertia="6.986e-4 5.035e-4 6.225e-4 2.76e-7 -7.81e-7 -6.44e-5"/>
@@ -72,19 +78,19 @@
       <site name="palm" pos="0 0 0.079" group="4"/>
 
       <!-- F1: spread link at x = -0.025 turning about -z; inner axis 0.050 out, 0.0339 up (§2.2). -->
-      <body name="f1_knuckle" pos="-0.025 0 0.0415" quat="0.70711 0 0 -0.70711">
+      <body name="f1_knuckle" gravcomp="1" pos="-0.025 0 0.0415" quat="0.70711 0 0 -0.70711">
         <inertial pos="0.030616 0.000073 0.011201" mass="0.14109"
           fullinertia="2.067e-5 7.411e-5 6.821e-5 2.6e-7 6.35e-6 1.7e-8"/>
         <joint name="f1_spread" class="spread" axis="0 0 -1"/>
         <geom name="f1_knuckle_visual" class="bhand_visual" type="box" size="0.0385 0.0125 0.027" pos="0.0265 0 0.0215"/>
         <geom name="f1_knuckle" class="bhand_collision" type="box" size="0.0385 0.0125 0.027" pos="0.0265 0 0.0215"/>
-        <body name="f1_prox" pos="0.050 0 0.0339" quat="0.70711 0.70711 0 0">
+        <body name="f1_prox" gravcomp="1" pos="0.050 0 0.0339" quat="0.70711 0.70711 0 0">
           <inertial pos="0.023133 0.000786 0.000528" mass="0.062139"
             fullinertia="4.816e-6 4.332e-5 4.444e-5 5.8e-7 -7.25e-7 0"/>
           <joint name="f1_inner" class="inner"/>
           <geom name="f1_prox_visual" class="bhand_visual" size="0.011" fromto="0 0 0 0.070 0 0"/>
           <geom name="f1_prox" class="bhand_pad" size="0.011" fromto="0.008 0 0 0.066 0 0"/>
-          <body name="f1_dist" pos="0.070 0.003 0" quat="0.93358 0 0 0.35837">
+          <body name="f1_dist" gravcomp="1" pos="0.070 0.003 0" quat="0.93358 0 0 0.35837">
             <inertial pos="0.02295 0.001074 0.000418" mass="0.04166"
               fullinertia="3.12e-6 1.695e-5 1.581e-5 4.51e-7 -2.98e-7 0"/>
             <joint name="f1_outer" class="outer"/>
@@ -96,19 +102,19 @@
       </body>
 
       <!-- F2: the mirror image of F1 at x = +0.025, turning about +z. -->
-      <body name="f2_knuckle" pos="0.025 0 0.0415" quat="0.70711 0 0 -0.70711">
+      <body name="f2_knuckle" gravcomp="1" pos="0.025 0 0.0415" quat="0.70711 0 0 -0.70711">
         <inertial pos="0.030616 0.000073 0.011201" mass="0.14109"
           fullinertia="2.067e-5 7.411e-5 6.821e-5 2.6e-7 6.35e-6 1.7e-8"/>
         <joint name="f2_spread" class="spread" axis="0 0 1"/>
         <geom name="f2_knuckle_visual" class="bhand_visual" type="box" size="0.0385 0.0125 0.027" pos="0.0265 0 0.0215"/>
         <geom name="f2_knuckle" class="bhand_collision" type="box" size="0.0385 0.0125 0.027" pos="0.0265 0 0.0215"/>
-        <body name="f2_prox" pos="0.050 0 0.0339" quat="0.70711 0.70711 0 0">
+        <body name="f2_prox" gravcomp="1" pos="0.050 0 0.0339" quat="0.70711 0.70711 0 0">
           <inertial pos="0.023133 0.000786 0.000528" mass="0.062139"
             fullinertia="4.816e-6 4.332e-5 4.444e-5 5.8e-7 -7.25e-7 0"/>
           <joint name="f2_inner" class="inner"/>
           <geom name="f2_prox_visual" class="bhand_visual" size="0.011" fromto="0 0 0 0.070 0 0"/>
           <geom name="f2_prox" class="bhand_pad" size="0.011" fromto="0.008 0 0 0.066 0 0"/>
-          <body name="f2_dist" pos="0.070 0.003 0" quat="0.93358 0 0 0.35837">
+          <body name="f2_dist" gravcomp="1" pos="0.070 0.003 0" quat="0.93358 0 0 0.35837">
             <inertial pos="0.02295 0.001074 0.000418" mass="0.04166"
               fullinertia="3.12e-6 1.695e-5 1.581e-5 4.51e-7 -2.98e-7 0"/>
             <joint name="f2_outer" class="outer"/>
@@ -120,13 +126,13 @@
       </body>
 
       <!-- F3: inner axis fixed to the palm at (0, +0.050, 0.0754); link x = +y of the palm. -->
-      <body name="f3_prox" pos="0 0.050 0.0754" quat="0.5 0.5 0.5 0.5">
+      <body name="f3_prox" gravcomp="1" pos="0 0.050 0.0754" quat="0.5 0.5 0.5 0.5">
         <inertial pos="0.023133 0.000786 0.000528" mass="0.062139"
           fullinertia="4.816e-6 4.332e-5 4.444e-5 5.8e-7 -7.25e-7 0"/>
         <joint name="f3_inner" class="inner"/>
         <geom name="f3_prox_visual" class="bhand_visual" size="0.011" fromto="0 0 0 0.070 0 0"/>
         <geom name="f3_prox" class="bhand_pad" size="0.011" fromto="0.008 0 0 0.066 0 0"/>
-        <body name="f3_dist" pos="0.070 0.003 0" quat="0.93358 0 0 0.35837">
+        <body name="f3_dist" gravcomp="1" pos="0.070 0.003 0" quat="0.93358 0 0 0.35837">
           <inertial pos="0.02295 0.001074 0.000418" mass="0.04166"
             fullinertia="3.12e-6 1.695e-5 1.581e-5 4.51e-7 -2.98e-7 0"/>
           <joint name="f3_outer" class="outer"/>

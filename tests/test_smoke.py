@@ -1,0 +1,45 @@
+"""Smoke grasps: the simulated hand lifts each task's scripted grasp out of the foam and holds it."""
+
+import numpy as np
+import pytest
+
+from kbgrasp import protocols
+from kbgrasp.execution import execute
+from kbgrasp.grasp import Grasp
+from kbgrasp.knife import PRESETS
+from kbgrasp.scene import SceneConfig, build_scene
+from kbgrasp.smoke import run_smoke, scripted_grasp
+from kbgrasp.tasks import Task
+
+
+@pytest.mark.parametrize("knife, yaw", [("train-1", 0.0), ("train-2", 130.0), ("train-4", 270.0), ("train-6", 90.0)])
+def test_smoke_grasps_hold_for_both_tasks(knife, yaw):
+    for trial in run_smoke([PRESETS[knife]], [yaw], list(Task)):
+        result = trial.result
+        assert result.success, f"{trial.task.value}: {result.stage}: {result.reason}"
+        assert result.metrics["lift"]["rise"] > 0.14, "the knife came out of the foam with the hand"
+        assert result.metrics["hold"]["slip"] < 0.005
+        assert np.degrees(result.metrics["hold"]["rotation"]) < 5.0
+        assert result.warnings == {}
+
+
+def test_the_measured_grasp_is_what_was_executed():
+    scene = build_scene(SceneConfig(PRESETS["train-3"], 40.0))
+    commanded = scripted_grasp(scene.placement, Task.TOOL_USE)
+    result = execute(scene, commanded, protocols.smoke)
+    assert result.success
+    measured = Grasp.from_vector(result.measured_grasp)
+    assert np.allclose(measured.finger_q0, commanded.finger_q0, atol=0.02)
+    assert np.allclose(measured.palm_pos, commanded.palm_pos, atol=0.005)
+    assert all(0.5 * v < m <= 1.05 * v for m, v in zip(measured.finger_speed, commanded.finger_speed))
+    assert max(measured.strain_target) > 0.05, "the gauges read the squeeze"
+
+
+def test_a_grasp_in_the_air_fails_at_close():
+    scene = build_scene(SceneConfig(PRESETS["train-3"], 0.0))
+    good = scripted_grasp(scene.placement, Task.DELIVERY)
+    high = Grasp(good.finger_q0, good.finger_speed, (good.palm_pos[0], 0.0, good.palm_pos[2] + 0.15),
+                 good.palm_quat, good.strain_target)
+    result = execute(scene, high, protocols.smoke)
+    assert not result.success
+    assert result.stage == "close" and "does not touch" in result.reason
