@@ -7,6 +7,7 @@ Needs the ``bench`` extra (minisom, scikit-learn). Prints, for U[0,1]^24 data (s
 6 x 6 grid) and a KMeans fit; the Gaussian-kernel init time; the four-layer build on the
 knife-shaped set (432 rows and ~100 000 rows of repeated trials); selection latency and
 throughput; update time; and the 2-D study over seeds and region spacings.
+Every method runs on one core (see the thread pinning below).
 Targets (issue 4): BLSOM >= 20x MiniSom per epoch; build at 100 000 <= 60 s;
 select <= 50 us single and >= 1e6/s batched; update <= 10 ms at 432.
 """
@@ -19,7 +20,11 @@ import os
 import time
 import warnings
 
-os.environ.setdefault("OMP_NUM_THREADS", "2")
+# One core for every method (MiniSom is single-threaded anyway). On this 2-core machine,
+# shared with other jobs, 2-thread OpenBLAS made the same matrix product ~10x slower
+# (spin-waiting for a busy core), so thread counts are pinned before numpy loads.
+for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
 
 import numpy as np  # noqa: E402
 

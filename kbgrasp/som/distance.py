@@ -12,6 +12,8 @@ import numpy as np
 
 # Elements of one (rows x neurons) block; 2^22 float64 = 32 MiB.
 BLOCK_ELEMENTS = 1 << 22
+# Rows per block of the winner search: a (rows x J) block stays in the CPU cache.
+WINNER_ROWS = 4096
 
 
 def block_rows(n_cols: int) -> int:
@@ -32,12 +34,22 @@ def sq_dist(X: np.ndarray, W: np.ndarray, antipodal: bool = False) -> np.ndarray
 
 
 def winners(X: np.ndarray, W: np.ndarray, antipodal: bool = False) -> np.ndarray:
-    """Index of the nearest neuron for each row of X (eq 1); ties go to the lowest index."""
+    """Index of the nearest neuron for each row of X (eq 1); ties go to the lowest index.
+
+    argmin_j |x - w_j|^2 = argmin_j (|w_j|^2 - 2 x.w_j): the |x|^2 term is the same for
+    every neuron and is left out; blocks of WINNER_ROWS rows keep the work in cache.
+    """
     out = np.empty(X.shape[0], dtype=np.intp)
-    step = block_rows(W.shape[0])
+    norms = np.einsum("ij,ij->i", W, W)
+    Wt = W.T if antipodal else -2.0 * W.T
+    step = min(WINNER_ROWS, block_rows(W.shape[0]))
     for start in range(0, X.shape[0], step):
-        stop = start + step
-        out[start:stop] = np.argmin(sq_dist(X[start:stop], W, antipodal), axis=1)
+        G = X[start:start + step] @ Wt
+        if antipodal:
+            np.abs(G, out=G)
+            G *= -2.0
+        G += norms
+        out[start:start + step] = np.argmin(G, axis=1)
     return out
 
 
