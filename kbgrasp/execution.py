@@ -27,7 +27,7 @@ from kbgrasp.hand import BarrettHandController, FingerState
 from kbgrasp.ik import PalmIK
 from kbgrasp.motion import JointPath, PathError, straight_path
 from kbgrasp.robot import HAND_PREFIX, PALM_SITE, arm_actuator_ids, arm_qpos_adr
-from kbgrasp.scene import KNIFE_BODY, Scene
+from kbgrasp.scene import BOARD_GEOM, KNIFE_BODY, Scene
 
 CONTROL_STEPS = 10  # physics steps per arm control update (20 ms at 2 ms)
 SETTLE_TIME = 0.2  # [s] at the pre-grasp pose
@@ -100,6 +100,8 @@ class Simulation:
         self._hand_geoms = {i for i in range(self.model.ngeom) if self.model.geom(i).name.startswith(HAND_PREFIX)}
         self._part_of = {gid: part for part, ids in scene.knife_geom_ids.items() for gid in ids}
         self.reference: tuple[np.ndarray, np.ndarray] | None = None
+        self._board = self.model.geom(BOARD_GEOM).id
+        scene.set_board_collision(False)
 
     # -- time stepping ----------------------------------------------------------------
 
@@ -123,6 +125,26 @@ class Simulation:
             self._record()
             if every_chunk is not None:
                 every_chunk((k + 1) * CONTROL_STEPS * dt)
+
+    @property
+    def control_dt(self) -> float:
+        """[s] one control update."""
+        return CONTROL_STEPS * self.model.opt.timestep
+
+    def run_sampled(self, duration: float, sample) -> list[float]:
+        """Step ``duration`` [s] one physics step at a time, returning ``sample()`` after each."""
+        values = []
+        for k in range(max(1, int(round(duration / self.model.opt.timestep)))):
+            self._step(1)
+            values.append(sample())
+            if (k + 1) % CONTROL_STEPS == 0:
+                self._check_faults()
+                self._record()
+        return values
+
+    def nudge_palm(self, dpos: np.ndarray) -> None:
+        """Shift the commanded palm position by a small ``dpos`` [m, world]."""
+        self.data.ctrl[self._arm_act] = self.ik.nudge(self.arm_command(), dpos)
 
     def close_fingers(self, grasp: Grasp) -> dict[str, float]:
         """Close until every finger holds (or the timeout); per-step clutch control."""
@@ -228,6 +250,26 @@ class Simulation:
                 mujoco.mj_contactForce(self.model, self.data, i, wrench)
                 out.append((self._part_of[mine], self.model.geom(other).name, float(wrench[0]), c.pos.copy()))
         return out
+
+    def board_force(self) -> tuple[float, set[str]]:
+        """Normal force [N] the cutting board puts on the knife, and the knife parts it touches."""
+        total, parts = 0.0, set()
+        for part, other, force, _ in self.knife_contacts():
+            if other == BOARD_GEOM:
+                total += force
+                parts.add(part)
+        return total, parts
+
+    def board_force_total(self) -> float:
+        return self.board_force()[0]
+
+    def hand_touches_board(self) -> bool:
+        board = self._board
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            if board in (c.geom1, c.geom2) and ({int(c.geom1), int(c.geom2)} & self._hand_geoms):
+                return True
+        return False
 
     def is_hand_geom(self, name: str) -> bool:
         return name.startswith(HAND_PREFIX)

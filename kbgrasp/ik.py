@@ -57,6 +57,8 @@ class PalmIK:
         self.max_iterations = max_iterations
         self._arm = arm_qpos_adr(self.model)
         self._arm_joints = np.array([self.model.joint(f"j{i}").id for i in range(1, 8)])
+        self._palm_site = self.model.site(PALM_SITE).id
+        self._dof = np.array([self.model.joint(f"j{i}").dofadr[0] for i in range(1, 8)])
         self._configuration = mink.Configuration(self.model)
         self._task = mink.FrameTask(PALM_SITE, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-4)
         self._posture = mink.PostureTask(self.model, cost=1e-3)
@@ -84,6 +86,11 @@ class PalmIK:
                 break
         return IKResult(cfg.q[self._arm].copy(), pos_err, rot_err, iteration)
 
+    def joint_margin(self, q_arm: np.ndarray) -> float:
+        """[rad] the smallest distance of any arm joint to its range's ends."""
+        low, high = self.model.jnt_range[self._arm_joints].T
+        return float(np.min(np.minimum(q_arm - low, high - q_arm)))
+
     def solve_best(self, pos: np.ndarray, quat: np.ndarray) -> IKResult:
         """The solution farthest from the joint limits over a fixed set of seeds.
 
@@ -92,7 +99,6 @@ class PalmIK:
         Deterministic: the same target always gives the same answer.
         """
         home = self.model.key_qpos[self.model.key("home").id][self._arm]
-        low, high = self.model.jnt_range[self._arm_joints].T
         best, best_margin = None, -np.inf
         for j5, j7 in _WRIST_SEEDS:
             seed = home.copy()
@@ -103,12 +109,30 @@ class PalmIK:
                 if best is None or (not best.success and result.position_error < best.position_error):
                     best = result
                 continue
-            margin = float(np.min(np.minimum(result.q - low, high - result.q)))
+            margin = self.joint_margin(result.q)
             if margin > best_margin:
                 best, best_margin = result, margin
             if margin > GOOD_MARGIN:
                 break
         return best
+
+    def nudge(self, q_arm: np.ndarray, dpos: np.ndarray) -> np.ndarray:
+        """Arm joints that move the palm by a small ``dpos`` [m] (world), orientation held.
+
+        One damped least-squares step on the palm Jacobian: for force loops that shift the
+        target a little every control update, where a full solve would be wasted.
+        """
+        data = self._configuration.data
+        data.qpos[:] = self.model.qpos0
+        data.qpos[self._arm] = q_arm
+        mujoco.mj_kinematics(self.model, data)
+        mujoco.mj_comPos(self.model, data)
+        jacp, jacr = np.zeros((3, self.model.nv)), np.zeros((3, self.model.nv))
+        mujoco.mj_jacSite(self.model, data, jacp, jacr, self._palm_site)
+        jac = np.vstack([jacp, jacr])[:, self._dof]  # world-aligned
+        twist = np.concatenate([np.asarray(dpos, float), np.zeros(3)])
+        dq = jac.T @ np.linalg.solve(jac @ jac.T + 1e-6 * np.eye(6), twist)
+        return q_arm + dq
 
     def palm_pose(self, q_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Forward kinematics: the palm site's world position and quaternion at ``q_arm``."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from kbgrasp.execution import Simulation, StageFailure
+from kbgrasp.scene import BOARD_DROP, CUT_LIFT
 
 EXTRACT_HEIGHT = 0.03  # [m]
 EXTRACT_TIME = 0.8  # [s]
@@ -48,3 +49,183 @@ def smoke(sim: Simulation) -> None:
     sim.metrics["hold"] = {"slip": drop, "rotation": rotation}
     if drop >= SMOKE_MAX_DROP or rotation >= SMOKE_MAX_ROTATION:
         raise StageFailure("hold", f"the knife moved {drop * 1000:.1f} mm / {np.degrees(rotation):.1f} deg in the hand")
+
+
+# -- delivery: lift the blade-grasped knife, carry it to a hand-over pose, hold ------------
+
+DELIVERY_LIFT = 0.15  # [m]
+DELIVERY_LIFT_TIME = 0.8  # [s] after the extraction
+CARRY_DISTANCE = 0.30  # [m] sideways (the easy direction for the WAM, wam_reach.md §2)
+CARRY_TIME = 1.5  # [s]
+HANDOVER_HOLD = 2.0  # [s]
+MAX_SLIP = 0.01  # [m] knife motion in the hand, delivery and tool use
+MAX_ROTATION = np.radians(10.0)
+OUT_OF_FOAM_MARGIN = 0.005  # [m] the edge this far above the slot counts as out
+
+
+def require_hand_on(sim: Simulation, part: str) -> None:
+    """Fail at ``close`` unless the hand touches the knife on ``part`` only."""
+    touched = {p for p, other, force, _ in sim.knife_contacts() if sim.is_hand_geom(other) and force > 0.1}
+    if part not in touched:
+        raise StageFailure("close", f"the hand does not touch the {part}")
+    if touched - {part}:
+        raise StageFailure("close", f"the hand touches the {', '.join(sorted(touched - {part}))}, not only the {part}")
+
+
+class SlipMonitor:
+    """Worst knife motion in the hand, sampled after every control update."""
+
+    def __init__(self, sim: Simulation) -> None:
+        self.sim = sim
+        self.worst = (0.0, 0.0)
+
+    def __call__(self, _t: float = 0.0) -> None:
+        slip, rotation = self.sim.slip()
+        self.worst = (max(self.worst[0], slip), max(self.worst[1], rotation))
+
+    def check(self) -> None:
+        slip, rotation = self.worst
+        self.sim.metrics.setdefault("slip", {}).update({"max_slip": slip, "max_rotation": rotation})
+        if slip >= MAX_SLIP or rotation >= MAX_ROTATION:
+            raise StageFailure(self.sim.stage, f"the knife moved {slip * 1000:.1f} mm / "
+                                               f"{np.degrees(rotation):.1f} deg in the hand")
+
+
+def _foreign_contacts(sim: Simulation) -> set[str]:
+    return {other for _, other, force, _ in sim.knife_contacts() if not sim.is_hand_geom(other) and force > 0.0}
+
+
+def delivery(sim: Simulation) -> None:
+    """Blade from the top, lifted out, carried 30 cm sideways, held 2 s at the hand-over pose.
+
+    Passes when the hand touched only the blade, the knife moved < 1 cm and < 10 deg in the
+    hand (worst sample from the lift start on), and once out of the foam it touched nothing
+    but the hand.
+    """
+    require_hand_on(sim, "blade")
+    monitor = SlipMonitor(sim)
+    edge_z0 = sim.knife_pose()[0][2]
+    out_height = sim.scene.placement.slot_depth + OUT_OF_FOAM_MARGIN
+    touched: set[str] = set()
+
+    def watch(t: float) -> None:
+        monitor(t)
+        if sim.knife_pose()[0][2] - edge_z0 > out_height:
+            touched.update(_foreign_contacts(sim))
+
+    sim.stage = "lift"
+    sim.move_palm(EXTRACT_HEIGHT * UP, EXTRACT_TIME, watch)
+    sim.move_palm((DELIVERY_LIFT - EXTRACT_HEIGHT) * UP, DELIVERY_LIFT_TIME, watch)
+    sim.metrics["lift"] = {"rise": sim.knife_pose()[0][2] - edge_z0}
+    monitor.check()
+
+    sim.stage = "carry"
+    side = _carry_direction(sim)
+    sim.move_palm(side * CARRY_DISTANCE, CARRY_TIME, watch)
+    sim.stage = "handover"
+    sim.run(HANDOVER_HOLD, every_chunk=watch)
+    sim.metrics["carry"] = {"direction_y": float(side[1]), "distance": CARRY_DISTANCE}
+    if touched:
+        raise StageFailure(sim.stage, f"out of the foam the knife touched {', '.join(sorted(touched))}")
+    monitor.check()
+
+
+def _carry_direction(sim: Simulation) -> np.ndarray:
+    """Sideways (world +y or -y), whichever keeps the arm farther from its joint limits."""
+    pos, quat = sim.ik.palm_pose(sim.arm_command())
+    best, best_margin = None, -np.inf
+    for sign in (1.0, -1.0):
+        direction = np.array([0.0, sign, 0.0])
+        result = sim.ik.solve(pos + CARRY_DISTANCE * direction, quat, sim.arm_command())
+        margin = sim.ik.joint_margin(result.q) if result.success else -np.inf
+        if margin > best_margin:
+            best, best_margin = direction, margin
+    if best is None:
+        raise StageFailure("carry", "no sideways hand-over pose within reach")
+    return best
+
+
+# -- tool use: lift the handle-wrapped knife, press the edge on the board and draw ---------
+
+CUT_FORCE = 5.0  # [N] the stroke must hold at least this
+CUT_FORCE_TARGET = 8.0  # [N] the force loop's set point, above CUT_FORCE so its ripple stays above
+CONTACT_FORCE = 0.2  # [N] the edge has reached the board
+DESCENT_SPEED = 0.06  # [m/s]
+FORCE_GAIN = 0.01  # [m/(N s)] integral force loop on the palm height (twice §6.1's, to settle in PRESS_TIME)
+MAX_NUDGE = 0.0015  # [m] per control update
+PRESS_TIME = 1.0  # [s] ramp to the set point and settle
+# The draw runs at constant speed (5 cm/s): with a min-jerk profile (peak 9.4 cm/s) the
+# edge of the heavy knives hopped off the board for tens of ms in mid-draw.
+DRAW_DISTANCE = 0.05  # [m] along the blade, toward the handle (away from the board's end)
+DRAW_TIME = 1.0  # [s]
+MIN_FORCE_FRACTION = 0.95  # of the draw's samples at or above CUT_FORCE
+
+
+def tool_use(sim: Simulation) -> None:
+    """Handle wrapped, lifted out, then a cutting stroke on the board: edge pressed with
+    >= 5 N for 1 s while drawn 5 cm. Passes when the hand touched only the handle, the
+    force held (>= 5 N in 95 % of the 2 ms samples of the draw, never zero), only the
+    blade touched the board, the hand never did, and the knife moved < 1 cm and < 10 deg
+    in the hand."""
+    require_hand_on(sim, "handle")
+    monitor = SlipMonitor(sim)
+    sim.stage = "lift"
+    z0 = sim.knife_pose()[0][2]
+    sim.move_palm(EXTRACT_HEIGHT * UP, EXTRACT_TIME, monitor)
+    sim.move_palm((CUT_LIFT - EXTRACT_HEIGHT) * UP, DELIVERY_LIFT_TIME, monitor)
+    sim.metrics["lift"] = {"rise": sim.knife_pose()[0][2] - z0}
+    monitor.check()
+
+    sim.stage = "stroke"
+    sim.scene.set_board_collision(True)
+    try:
+        _stroke(sim, monitor)
+    finally:
+        sim.scene.set_board_collision(False)
+    monitor.check()
+
+
+def _stroke(sim: Simulation, monitor: SlipMonitor) -> None:
+    dt = sim.control_dt
+    descended = 0.0
+    while sim.board_force()[0] < CONTACT_FORCE:
+        if descended > BOARD_DROP + 0.03:
+            raise StageFailure("stroke", "the edge never reached the board")
+        sim.nudge_palm(-DESCENT_SPEED * dt * UP)
+        descended += DESCENT_SPEED * dt
+        sim.run(dt, every_chunk=monitor)
+        _check_board(sim)
+
+    def force_step(extra: np.ndarray) -> list[float]:
+        forces = sim.run_sampled(dt, sim.board_force_total)
+        error = CUT_FORCE_TARGET - float(np.mean(forces))
+        dz = float(np.clip(-FORCE_GAIN * error * dt, -MAX_NUDGE, MAX_NUDGE))
+        sim.nudge_palm(dz * UP + extra)
+        monitor()
+        _check_board(sim)
+        return forces
+
+    for _ in range(int(round(PRESS_TIME / dt))):
+        force_step(np.zeros(3))
+    knife_x = sim.knife_pose()[1][:, 0]
+    toward_handle = -np.array([knife_x[0], knife_x[1], 0.0]) / np.linalg.norm(knife_x[:2])
+    samples: list[float] = []
+    n = int(round(DRAW_TIME / dt))
+    for _ in range(n):
+        samples.extend(force_step(DRAW_DISTANCE / n * toward_handle))
+    forces = np.array(samples)
+    fraction = float(np.mean(forces >= CUT_FORCE))
+    sim.metrics["stroke"] = {"descent": descended, "mean_force": float(forces.mean()), "min_force": float(forces.min()),
+                             "force_fraction": fraction, "samples": float(len(forces))}
+    if forces.min() <= 0.0:
+        raise StageFailure("stroke", "the edge lost the board during the draw")
+    if fraction < MIN_FORCE_FRACTION:
+        raise StageFailure("stroke", f"the force held >= {CUT_FORCE:g} N in only {100 * fraction:.0f} % of the draw")
+
+
+def _check_board(sim: Simulation) -> None:
+    _, touching = sim.board_force()
+    if touching - {"blade"}:
+        raise StageFailure("stroke", f"the board touched the {', '.join(sorted(touching - {'blade'}))}")
+    if sim.hand_touches_board():
+        raise StageFailure("stroke", "the hand hit the board")

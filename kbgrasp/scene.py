@@ -44,6 +44,16 @@ FOAM_HALF_WIDTH = 0.04  # [m] across the blade
 TABLE_HALF = (0.7, 0.6, 0.025)  # [m]
 TABLE_CENTER_X = 0.4  # [m]
 
+# Cutting board for the tool-use stroke: under the blade (not under the hand) at the height
+# the edge reaches when the knife has been lifted CUT_LIFT, minus BOARD_DROP, so the stroke
+# starts by lowering the knife onto it. It collides only during the stroke (the
+# protocol switches it on), so it cannot get in the way of the grasp.
+CUT_LIFT = 0.15  # [m]
+BOARD_DROP = 0.04  # [m]
+BOARD_HALF = (None, 0.06, 0.01)  # [m] length follows the blade
+BOARD_FRICTION = (0.4, 0.005, 0.0001)  # wood (foam_and_grasp_physics.md §6.1)
+BOARD_GEOM = "board"
+
 # Contact values (models/README.md, "Contact settings").
 KNIFE_FRICTION = (1.0, 0.02, 0.001)
 FOAM_FRICTION = (0.3, 0.005, 0.0001)
@@ -100,6 +110,15 @@ class Scene:
     placement: KnifePlacement
     knife_geom_ids: dict[str, tuple[int, ...]] = field(default_factory=dict)  # by part
 
+    def set_board_collision(self, on: bool) -> None:
+        """Switch the cutting board's collisions on (for the stroke) or off."""
+        board = self.model.geom(BOARD_GEOM).id
+        body = self.model.geom_bodyid[board]
+        contype, conaffinity = (OBJECT_CONTYPE, SCENERY_CONAFFINITY) if on else (0, 0)
+        # The broad phase filters by the body-level masks MuJoCo computed at compile time too.
+        self.model.geom_contype[board] = self.model.body_contype[body] = contype
+        self.model.geom_conaffinity[board] = self.model.body_conaffinity[body] = conaffinity
+
     def new_data(self) -> mujoco.MjData:
         """Fresh data with the arm at ``home``, fingers open, the knife in the foam."""
         data = mujoco.MjData(self.model)
@@ -153,6 +172,18 @@ def _add_foam(world: mujoco.MjsBody, placement: KnifePlacement) -> list[mujoco.M
     return geoms
 
 
+def _add_board(world: mujoco.MjsBody, placement: KnifePlacement) -> mujoco.MjsGeom:
+    """The cutting board, along the blade from 12 mm past the bolster to 2 cm past the tip."""
+    g = placement.geometry
+    x0, x1 = g.bolster_x[1] + 0.012, g.blade_x[1] + 0.02
+    top = placement.foam_top - placement.slot_depth + CUT_LIFT - BOARD_DROP
+    centre = placement.to_world([0.5 * (x0 + x1), 0.0, 0.0]) * [1, 1, 0] + [0, 0, top - BOARD_HALF[2]]
+    board = world.add_body(name="board", pos=centre, quat=placement.quat)
+    return board.add_geom(name=BOARD_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
+                          size=[0.5 * (x1 - x0), BOARD_HALF[1], BOARD_HALF[2]], rgba=[0.76, 0.6, 0.42, 1],
+                          friction=BOARD_FRICTION, priority=1, contype=0, conaffinity=0)
+
+
 def build_scene_spec(config: SceneConfig) -> tuple[mujoco.MjSpec, KnifePlacement]:
     """The scene as an MjSpec (not compiled), and where the knife stands."""
     spec = wam_bhand_spec()  # the robot at the world origin; the scene is built around it
@@ -173,6 +204,7 @@ def build_scene_spec(config: SceneConfig) -> tuple[mujoco.MjSpec, KnifePlacement
     scenery = _add_foam(spec.worldbody, placement) + [spec.geom("table"), spec.geom("floor")]
     for geom in scenery:
         geom.contype, geom.conaffinity = OBJECT_CONTYPE, SCENERY_CONAFFINITY
+    _add_board(spec.worldbody, placement)
     for geom in scenery[:3]:  # foam: its values win against the knife's (priority)
         geom.priority = 1
         geom.friction = np.array(FOAM_FRICTION) * [config.friction_scale, 1, 1]
