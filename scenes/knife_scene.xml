@@ -226,6 +226,9 @@
       <geom name="foam_wall_left" size="0.09428 0.019525 0.005" pos="0 0.020475 0.034" type="box" conaffinity="2" priority="1" friction="0.3" rgba="0.85 0.85 0.6 1"/>
       <geom name="foam_wall_right" size="0.09428 0.019525 0.005" pos="0 -0.020475 0.034" type="box" conaffinity="2" priority="1" friction="0.3" rgba="0.85 0.85 0.6 1"/>
     </body>
+    <body name="board" pos="0.80628 0 0.129">
+      <geom name="board" size="0.09428 0.06 0.01" type="box" contype="0" conaffinity="0" priority="1" friction="0.4" rgba="0.76 0.6 0.42 1"/>
+    </body>
     <frame pos="0.73256 0 0.071">
       <body name="knife/knife">
         <inertial pos="-0.00632564 0 0.0138989" quat="0.468047 0.53003 0.53003 0.468047" mass="0.336907" diaginertia="0.00200662 0.00186772 0.000154955"/>
