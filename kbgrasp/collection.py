@@ -1,0 +1,138 @@
+"""Collect task-oriented grasp candidates: sample grasps for a (knife, yaw, task) slot and
+execute them until one succeeds (Section VI-B of the paper: one candidate per slot).
+
+The sampler draws around the task's template grasp (:mod:`kbgrasp.grasp_templates`);
+every number comes from a generator seeded by (seed, slot), so a slot's attempts do not
+depend on which worker runs it or in what order (docs/collection.md states the
+distribution). A successful attempt becomes a candidate psi = (T, D, O, G): the task
+bits, the knife's bbox dims [cm], the knife's nominal orientation in the robot base
+frame (a quaternion with w >= 0, :func:`kbgrasp.psi.yaw_quat`), and G as measured
+while the grasp executed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kbgrasp import protocols
+from kbgrasp.execution import TrialLog, TrialResult, execute
+from kbgrasp.grasp import Grasp
+from kbgrasp.grasp_templates import (
+    pinch_depth,
+    pinch_x_range,
+    robot_facing_side,
+    side_wrap,
+    top_pinch,
+    wrap_x_range,
+)
+from kbgrasp.knife import KnifeDims
+from kbgrasp.psi import PSI_WIDTH, task_code, yaw_quat
+from kbgrasp.scene import KnifePlacement, SceneConfig, build_scene
+from kbgrasp.tasks import Task
+
+DEFAULT_MAX_ATTEMPTS = 10
+PROTOCOLS = {Task.DELIVERY: protocols.delivery, Task.TOOL_USE: protocols.tool_use}
+
+# Sampling ranges (docs/collection.md).
+PRESHAPE_PINCH = (1.25, 1.45)  # [rad]
+PRESHAPE_WRAP = (1.15, 1.40)  # [rad]
+PRESHAPE_SPREAD = 0.03  # [rad] per-finger deviation from the grasp's common preshape
+SPEED = (1.0, 2.4)  # [rad/s]
+STRAIN = (0.3, 0.6)  # [N m]
+PINCH_DEPTH_SCALE = (0.5, 1.0)  # of the template's contact depth below the spine
+WRAP_STANDOFF = (0.0105, 0.0125)  # [m] palm face to handle face (the knuckles stand 11 mm proud)
+
+
+@dataclass(frozen=True)
+class Slot:
+    """One (knife, yaw, task) combination; the paper has 6 x 36 x 2 of them."""
+
+    knife: KnifeDims
+    yaw_deg: float
+    task: Task
+
+    @property
+    def key(self) -> str:
+        """A stable text key, e.g. ``29.6,8.4,2.8|30|delivery``."""
+        length, width, thickness = self.knife.as_cm
+        return f"{length:g},{width:g},{thickness:g}|{self.yaw_deg:g}|{self.task.value}"
+
+
+def slot_rng(seed: int, slot: Slot) -> np.random.Generator:
+    """The slot's own generator: a function of the seed and the slot key only."""
+    digest = hashlib.sha256(slot.key.encode()).digest()
+    return np.random.default_rng([seed, int.from_bytes(digest[:8], "little")])
+
+
+def sample_grasp(rng: np.random.Generator, placement: KnifePlacement, task: Task) -> Grasp:
+    """Draw one grasp suited to ``task`` for the knife at ``placement``."""
+    g = placement.geometry
+    speeds = tuple(rng.uniform(*SPEED, size=3))
+    strains = tuple(rng.uniform(*STRAIN, size=3))
+    if task is Task.DELIVERY:
+        exposed = g.spine_z - g.edge_z - placement.slot_depth
+        preshape = rng.uniform(*PRESHAPE_PINCH) + rng.uniform(-PRESHAPE_SPREAD, PRESHAPE_SPREAD, size=3)
+        grasp = top_pinch(g, exposed, x=rng.uniform(*pinch_x_range(g)), f3_side=int(rng.choice([-1, 1])),
+                          depth=pinch_depth(g, exposed) * rng.uniform(*PINCH_DEPTH_SCALE))
+    else:
+        preshape = rng.uniform(*PRESHAPE_WRAP) + rng.uniform(-PRESHAPE_SPREAD, PRESHAPE_SPREAD, size=3)
+        grasp = side_wrap(g, robot_facing_side(placement.yaw_deg, placement.pos[:2]),
+                          x=rng.uniform(*wrap_x_range(g)), standoff=rng.uniform(*WRAP_STANDOFF))
+    return Grasp(tuple(preshape), speeds, grasp.palm_pos, grasp.palm_quat, strains)
+
+
+def candidate_psi(slot: Slot, measured_grasp: np.ndarray) -> np.ndarray:
+    """psi = (T, D, O, G) of a successful attempt, in the layout of :mod:`kbgrasp.psi`."""
+    psi = np.concatenate([task_code(slot.task), slot.knife.as_cm, yaw_quat(slot.yaw_deg), measured_grasp])
+    assert psi.shape == (PSI_WIDTH,)
+    return psi
+
+
+@dataclass
+class Attempt:
+    index: int
+    grasp: np.ndarray  # (16,) as commanded
+    result: TrialResult
+    log: TrialLog | None = None
+
+
+@dataclass
+class SlotOutcome:
+    slot: Slot
+    seed: int
+    attempts: list[Attempt] = field(default_factory=list)
+    psi: np.ndarray | None = None  # (24,) the candidate, None if every attempt failed
+
+    @property
+    def success(self) -> bool:
+        return self.psi is not None
+
+
+def collect_slot(slot: Slot, seed: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+                 record: bool = False, scene_config: SceneConfig | None = None) -> SlotOutcome:
+    """Sample and execute grasps for ``slot`` until one succeeds or ``max_attempts`` ran.
+
+    Args:
+        record: keep each attempt's :class:`TrialLog` (for Rerun recordings).
+        scene_config: overrides the default scene settings (knife and yaw come from ``slot``).
+    """
+    if max_attempts < 1:
+        raise ValueError(f"max_attempts must be >= 1, got {max_attempts}")
+    config = scene_config or SceneConfig(slot.knife, slot.yaw_deg)
+    config = SceneConfig(slot.knife, slot.yaw_deg, config.timestep, config.noslip_iterations,
+                         config.impratio, config.friction_scale)
+    scene = build_scene(config)
+    rng = slot_rng(seed, slot)
+    outcome = SlotOutcome(slot, seed)
+    for index in range(max_attempts):
+        grasp = sample_grasp(rng, scene.placement, slot.task)
+        log = TrialLog() if record else None
+        result = execute(scene, grasp, PROTOCOLS[slot.task], log=log)
+        outcome.attempts.append(Attempt(index, grasp.as_vector(), result, log))
+        if result.success:
+            outcome.psi = candidate_psi(slot, result.measured_grasp)
+            break
+    return outcome
