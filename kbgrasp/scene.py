@@ -6,9 +6,10 @@ wam_reach.md found to reach every yaw for both tasks.
 
 The knife's yaw axis is the vertical through the heel of its edge, KNIFE_DISTANCE ahead
 of the J1 axis; yaw 0 points the tip along +x. The foam base is a static body turned
-with the knife: a block under the blade only (the handle overhangs its end, so a hand
-can wrap the handle from the side) with a slot whose walls squeeze the blade by 0.1 mm
-per side and whose bottom carries the straight part of the edge
+with the knife: a block under the straight part of the edge only (the handle overhangs
+one end, so a hand can wrap the handle from the side; the curved part of the blade
+overhangs the other) with a slot whose walls squeeze the blade by 0.05 mm per side and
+whose bottom carries the edge
 (foam_and_grasp_physics.md §1: holds at any yaw, pulls out with a few newtons). The foam
 is as tall as it needs to be to put the handle centre HANDLE_HEIGHT above the table,
 for every knife (the height the reach study assumed).
@@ -154,7 +155,9 @@ def _add_foam(world: mujoco.MjsBody, placement: KnifePlacement) -> list[mujoco.M
     """Foam base in the knife's yaw frame: a block under the slot bottom and two walls."""
     g = placement.geometry
     x0 = g.bolster_x[1] + FOAM_END_GAP
-    x1 = g.blade_x[1] + 0.01
+    # The foam ends where the edge starts to curve up: the straight edge is what sits in it,
+    # and the curved strips' walls would only add contacts (36 instead of 12 per step).
+    x1 = g.straight_edge_x[1] - 0.001
     gap = g.blade_thickness - 2 * SLOT_SQUEEZE
     bottom = placement.foam_top - placement.slot_depth
     foam = world.add_body(name="foam", pos=placement.to_world([0.5 * (x0 + x1), 0.0, 0.0]) * [1, 1, 0],

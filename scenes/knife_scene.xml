@@ -221,10 +221,10 @@
         </body>
       </body>
     </body>
-    <body name="foam" pos="0.79628 0 0">
-      <geom name="foam_base" size="0.09428 0.04 0.0145" pos="0 0 0.0145" type="box" conaffinity="2" priority="1" friction="0.3" rgba="0.85 0.85 0.6 1"/>
-      <geom name="foam_wall_left" size="0.09428 0.019525 0.005" pos="0 0.020475 0.034" type="box" conaffinity="2" priority="1" friction="0.3" rgba="0.85 0.85 0.6 1"/>
-      <geom name="foam_wall_right" size="0.09428 0.019525 0.005" pos="0 -0.020475 0.034" type="box" conaffinity="2" priority="1" friction="0.3" rgba="0.85 0.85 0.6 1"/>
+    <body name="foam" pos="0.74564 0 0">
+      <geom name="foam_base" size="0.04364 0.04 0.0145" pos="0 0 0.0145" type="box" conaffinity="2" priority="1" friction="0.3" rgba="0.85 0.85 0.6 1"/>
+      <geom name="foam_wall_left" size="0.04364 0.019525 0.005" pos="0 0.020475 0.034" type="box" conaffinity="2" priority="1" friction="0.3" rgba="0.85 0.85 0.6 1"/>
+      <geom name="foam_wall_right" size="0.04364 0.019525 0.005" pos="0 -0.020475 0.034" type="box" conaffinity="2" priority="1" friction="0.3" rgba="0.85 0.85 0.6 1"/>
     </body>
     <body name="board" pos="0.80628 0 0.129">
       <geom name="board" size="0.09428 0.06 0.01" type="box" contype="0" conaffinity="0" priority="1" friction="0.4" rgba="0.76 0.6 0.42 1"/>
