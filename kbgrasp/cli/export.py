@@ -1,0 +1,43 @@
+"""``kbgrasp export``: write the knowledge base's candidates as .npz or .csv."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from kbgrasp.cli.collect import DEFAULT_DB
+from kbgrasp.cli.options import add_db
+from kbgrasp.errors import UserError
+from kbgrasp.knowledge_base import KnowledgeBase, export, export_format
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "export",
+        help="write the knowledge base's candidates psi = (T, D, O, G) as .npz or .csv",
+        description=(
+            "Write every candidate of the knowledge base, sorted by knife dims, yaw and task. "
+            ".npz: psi (N, 24) in the paper's order (T, D, O, G), columns (24,) its column names, "
+            "task (N,), knife (N, 3) bbox dims [cm], yaw_deg (N,), attempts (N,). .csv: the same "
+            "with a header (task, knife_length_cm, knife_width_cm, knife_thickness_cm, yaw_deg, "
+            "attempts, then the psi columns). Floats are exact; the same candidates give the same bytes."
+        ),
+    )
+    add_db(parser, DEFAULT_DB)
+    parser.add_argument("--out", type=Path, required=True, metavar="FILE.npz|FILE.csv",
+                        help="the export; the extension picks the format")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    out: Path = args.out
+    export_format(out)  # reject a bad extension before reading anything
+    parent = out.parent if str(out.parent) else Path(".")
+    if out.is_dir():
+        raise UserError(f"--out {out} is a directory")
+    if not parent.is_dir():
+        raise UserError(f"--out {out}: directory {parent} does not exist")
+    with KnowledgeBase.open(args.db, readonly=True) as kb:
+        n = export(kb, out)
+    print(f"wrote {n} candidates from {args.db} to {out}")
+    return 0
