@@ -48,7 +48,12 @@ def test_select_returns_the_nearest_code_of_the_task(network):
         same_task = np.flatnonzero(cb.codes[:, 0] == psi.task_code(task)[0])
         cost = ((cb.codes[same_task, psi.SLICE_D] - [29.5, 3.5, 1.7]) ** 2).sum(1) + np.minimum(
             ((cb.codes[same_task, psi.SLICE_O] - q) ** 2).sum(1), ((cb.codes[same_task, psi.SLICE_O] + q) ** 2).sum(1))
-        assert j == same_task[np.argmin(cost)]
+        tied = same_task[cost <= cost.min() + 1e-9]  # layer-4 siblings share (T, D, O)
+        assert j in tied
+        members = cb.X[cb.code_of_row == j][:, psi.SLICE_O]
+        assert all(  # the tie goes to the code whose members lie nearest the query
+            np.abs(cb.X[cb.code_of_row == k][:, psi.SLICE_O] @ q).mean() <= np.abs(members @ q).mean() + 0.05
+            for k in tied)
         assert cb.select(task, (29.5, 3.5, 1.7), -q) == j  # q and -q are the same rotation
 
 

@@ -31,6 +31,10 @@ from kbgrasp.tasks import Task
 
 SCHEMA = "kbgrasp.codebook/1"
 SELECT_CHUNK = 8192  # queries per block in select_batch
+# Codes that share their task, dims and orientation neurons (siblings in layer 4) tie
+# exactly in eq 13; the tie goes to the code whose members' orientations are nearest the
+# query (docs/paper-notes.md). The weight is far below any real difference in eq 13.
+TIE_WEIGHT = 1e-9
 
 
 def _slice_to_list(s: slice) -> list[int]:
@@ -114,6 +118,19 @@ class Codebook:
         self._by_task = [np.flatnonzero(task_of_code == k) for k in range(len(self.roots))]
         self._dims = [codes[idx][:, d_spec.columns] for idx in self._by_task]
         self._quats = [codes[idx][:, o_spec.columns] for idx in self._by_task]
+        centroids = self._member_orientations(codes[:, o_spec.columns])
+        self._member_quats = [centroids[idx] for idx in self._by_task]
+
+    def _member_orientations(self, code_quats: np.ndarray) -> np.ndarray:
+        """(J^c, |O|) each code's members' mean orientation (signs aligned, unit length)."""
+        o_cols = self.tree.layers[1].columns
+        out = code_quats.copy()
+        for j in range(out.shape[0]):
+            Q = self.X[self.code_of_row == j][:, o_cols]
+            if len(Q):
+                mean = (Q * np.sign(Q @ Q[0] + 1e-300)[:, None]).sum(axis=0)
+                out[j] = mean / np.linalg.norm(mean)
+        return out
 
     def members(self, code: int) -> np.ndarray:
         """Indices (into X) of the candidates summarised by ``code``."""
@@ -143,6 +160,7 @@ class Codebook:
         k = int(np.argmin(np.sum((self._task_values - t) ** 2, axis=1)))
         diff = self._dims[k] - d
         cost = np.einsum("ij,ij->i", diff, diff) + 2.0 - 2.0 * np.abs(self._quats[k] @ (q / qn))
+        cost -= TIE_WEIGHT * np.abs(self._member_quats[k] @ (q / qn))
         return int(self._by_task[k][np.argmin(cost)])
 
     def select_batch(self, tasks: object, dims: object, quats: object) -> np.ndarray:
@@ -162,12 +180,14 @@ class Codebook:
         for k, idx in enumerate(self._by_task):  # a loop over task neurons, not queries
             rows = np.flatnonzero(task_idx == k)
             Dk2, Ok2 = -2.0 * self._dims[k].T, 2.0 * self._quats[k].T
+            Mk = TIE_WEIGHT * self._member_quats[k].T
             norms = np.einsum("ij,ij->i", self._dims[k], self._dims[k])
             for start in range(0, rows.size, SELECT_CHUNK):  # chunks stay in cache
                 r = rows[start:start + SELECT_CHUNK]
                 cost = D[r] @ Dk2
                 cost += norms
                 cost -= np.abs(Q[r] @ Ok2)
+                cost -= np.abs(Q[r] @ Mk)
                 out[r] = idx[np.argmin(cost, axis=1)]
         return out
 
