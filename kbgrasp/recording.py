@@ -363,7 +363,8 @@ class RrdWriter:
         trial.joints()
         trial.contacts()
         trial.events(result)
-        trial.info(info, result)
+        trial.info(info, result)  # last: a trial whose /info row is in the file is complete
+        self._rec.flush()  # on disk before the next trial runs (a killed run keeps it)
         self._trials.add(trial_id)
 
     def close(self) -> None:
