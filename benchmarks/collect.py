@@ -1,0 +1,237 @@
+"""Benchmark ``kbgrasp collect``: the paper's full 432 slots on N workers, and where the time goes.
+
+    MUJOCO_GL=egl .venv/bin/python benchmarks/collect.py              # 432 slots, 2 workers
+    .venv/bin/python benchmarks/collect.py --workers 2 --json results/bench_collect.json
+    .venv/bin/python benchmarks/collect.py --profile-only             # only the per-part breakdown
+
+Part 1 runs ``python -m kbgrasp collect --workers N`` as a subprocess into a temporary
+database and reports its wall time (whole process, spawn and imports included), trials/s,
+attempts, the per-attempt success rate, attempts per slot, failures by stage, and the
+share of time inside ``mj_step``: the sum of TrialResult.step_time over attempts divided by
+(a) the sum of the trials' wall_time and (b) the process wall time x workers.
+
+Part 2 runs a sample of slots in this process with timers around the parts of a trial
+(scene build, Simulation setup, IK and path planning, mj_step, the rest: Python per-step
+work such as the finger controller, contact scans, fault checks) and prints cProfile's
+top functions of one tool-use slot. Targets (issue 3): <= 60 s for the 432 on 2 cores,
+>= 70 % of the time inside mj_step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import functools
+import io
+import json
+import os
+import pstats
+import resource
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter, defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+TARGET_WALL_S = 60.0
+TARGET_STEP_FRACTION = 0.70
+
+
+def run_collection(workers: int, seed: int, extra: list[str]) -> dict:
+    """The full default collection in a subprocess; figures from its database."""
+    with tempfile.TemporaryDirectory(prefix="kbgrasp-bench-") as tmp:
+        db, js = Path(tmp) / "kb.sqlite", Path(tmp) / "summary.json"
+        cmd = [sys.executable, "-m", "kbgrasp", "collect", "--workers", str(workers), "--seed", str(seed),
+               "--db", str(db), "--json", str(js), "--quiet", *extra]
+        load_before = os.getloadavg()[0]
+        cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        start = time.perf_counter()
+        done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        process_wall = time.perf_counter() - start
+        cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        load_after = os.getloadavg()[0]
+        cpu = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
+        if done.returncode not in (0, 1):
+            raise SystemExit(f"collect failed ({done.returncode}):\n{done.stderr[-3000:]}")
+        summary = json.loads(js.read_text())
+        conn = sqlite3.connect(db)
+        step, wall, sim, n = conn.execute(
+            "SELECT SUM(step_time), SUM(wall_time), SUM(sim_time), COUNT(*) FROM attempts").fetchone()
+        per_task = conn.execute(
+            "SELECT s.task, COUNT(*), SUM(a.wall_time), SUM(a.step_time), SUM(a.sim_time) "
+            "FROM attempts a JOIN slots s USING (slot_key) GROUP BY s.task").fetchall()
+        conn.close()
+    return {
+        "command": "python " + " ".join(cmd[1:8]) + " --db <tmp>/kb.sqlite" + "".join(" " + e for e in extra),
+        "cpu_s": cpu,
+        "cpu_of_process_wall_x_workers": cpu / (process_wall * workers),
+        "loadavg_1min_before_after": [load_before, load_after],
+        "workers": workers,
+        "process_wall_s": process_wall,
+        "collect_wall_s": summary["run"]["wall_s"],
+        "attempts": n,
+        "trials_per_s": n / process_wall,
+        "trial_wall_s": wall,
+        "trial_sim_s": sim,
+        "mj_step_s": step,
+        "mj_step_of_trial_wall": step / wall,
+        "mj_step_of_process_wall_x_workers": step / (process_wall * workers),
+        "trial_wall_of_process_wall_x_workers": wall / (process_wall * workers),
+        "per_task": {t: {"attempts": c, "wall_s": w, "mj_step_s": s, "sim_s": si} for t, c, w, s, si in per_task},
+        "summary": summary,
+        "stdout": done.stdout,
+    }
+
+
+class PartTimer:
+    """Wall time per part; a part entered inside another part counts for the outer one."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = defaultdict(float)
+        self.calls: Counter = Counter()
+        self._depth = 0
+
+    def wrap(self, name: str, fn):
+        timer = self
+
+        @functools.wraps(fn)
+        def wrapper(*args, **kwargs):
+            if timer._depth:
+                return fn(*args, **kwargs)
+            timer._depth += 1
+            start = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                timer.seconds[name] += time.perf_counter() - start
+                timer.calls[name] += 1
+                timer._depth -= 1
+
+        return wrapper
+
+
+def profile_parts(seed: int, yaws: list[float]) -> dict:
+    """Run every training knife x ``yaws`` x task in this process with timers on the parts."""
+    from kbgrasp import collection, execution, ik
+    from kbgrasp.collection import Slot, collect_slot
+    from kbgrasp.knife import PRESETS, TRAINING_KNIVES
+    from kbgrasp.tasks import Task
+
+    timer = PartTimer()
+    patches = [
+        (collection, "build_scene", "scene build"),
+        (execution, "straight_path", "IK + paths"),
+        (ik.PalmIK, "solve_best", "IK + paths"),
+        (ik.PalmIK, "nudge", "IK + paths"),
+        (ik.PalmIK, "palm_pose", "IK + paths"),
+        (ik.PalmIK, "__init__", "Simulation setup"),
+        (execution.Simulation, "__init__", "Simulation setup"),
+    ]
+    saved = [(obj, attr, getattr(obj, attr)) for obj, attr, _ in patches]
+    for obj, attr, name in patches:
+        setattr(obj, attr, timer.wrap(name, getattr(obj, attr)))
+    slots = [Slot(PRESETS[k], y, t) for k in TRAINING_KNIVES for y in yaws for t in Task]
+    step = wall_trials = 0.0
+    attempts = 0
+    start = time.perf_counter()
+    try:
+        for slot in slots:
+            outcome = collect_slot(slot, seed)
+            attempts += len(outcome.attempts)
+            step += sum(a.result.step_time for a in outcome.attempts)
+            wall_trials += sum(a.result.wall_time for a in outcome.attempts)
+    finally:
+        for obj, attr, fn in saved:
+            setattr(obj, attr, fn)
+    total = time.perf_counter() - start
+    parts = {"mj_step": step, **timer.seconds}
+    parts["rest: Python per-step work (controller, contacts, faults, protocol)"] = total - sum(parts.values())
+    return {"slots": len(slots), "attempts": attempts, "total_s": total, "trial_wall_s": wall_trials,
+            "parts_s": parts, "calls": dict(timer.calls)}
+
+
+def cprofile_slot(seed: int) -> str:
+    from kbgrasp.collection import Slot, collect_slot
+    from kbgrasp.knife import PRESETS
+    from kbgrasp.tasks import Task
+
+    prof = cProfile.Profile()
+    prof.enable()
+    for task in Task:
+        collect_slot(Slot(PRESETS["train-3"], 50.0, task), seed)
+    prof.disable()
+    out = io.StringIO()
+    pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(14)
+    return out.getvalue()
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--profile-only", action="store_true", help="skip the full collection")
+    parser.add_argument("--profile-yaws", default="0,90,180,270", help="yaws of the in-process breakdown")
+    parser.add_argument("--json", type=Path, help="write the figures here")
+    args, extra = parser.parse_known_args()
+    report: dict = {"cpu_count": os.cpu_count(), "python": sys.version.split()[0]}
+    import mujoco
+
+    report["mujoco"] = mujoco.__version__
+    if not args.profile_only:
+        print(f"running the full default collection on {args.workers} workers ...", flush=True)
+        r = run_collection(args.workers, args.seed, extra)
+        report["collection"] = {k: v for k, v in r.items() if k != "stdout"}
+        s = r["summary"]
+        print(r["stdout"].rstrip())
+        print()
+        print(f"full collection ({r['command']}):")
+        print(f"  slots {s['slots']['requested']}, candidates {s['slots']['candidates']}, "
+              f"exhausted {s['slots']['exhausted']}")
+        print(f"  attempts {r['attempts']}, per-attempt success rate {100 * s['attempts']['success_rate']:.1f} %, "
+              f"attempts per slot mean {s['attempts']['per_slot_mean']:.3f} max {s['attempts']['per_slot_max']} "
+              f"(histogram {s['attempts']['per_slot_histogram']})")
+        print(f"  failures by stage: {s['failures_by_stage']}")
+        print(f"  wall time {r['process_wall_s']:.1f} s (process; collect's own loop {r['collect_wall_s']:.1f} s), "
+              f"target <= {TARGET_WALL_S:.0f} s: {'met' if r['process_wall_s'] <= TARGET_WALL_S else 'NOT met'}")
+        print(f"  trials/s {r['trials_per_s']:.2f}; simulated {r['trial_sim_s']:.0f} s "
+              f"({r['trial_sim_s'] / r['process_wall_s']:.1f}x real time)")
+        print(f"  mj_step: {r['mj_step_s']:.1f} s = {100 * r['mj_step_of_trial_wall']:.1f} % of the trials' wall time, "
+              f"{100 * r['mj_step_of_process_wall_x_workers']:.1f} % of process wall x {args.workers} workers "
+              f"(target >= {100 * TARGET_STEP_FRACTION:.0f} %: "
+              f"{'met' if r['mj_step_of_process_wall_x_workers'] >= TARGET_STEP_FRACTION else 'NOT met'})")
+        print(f"  CPU time of collect and its workers {r['cpu_s']:.1f} s = "
+              f"{100 * r['cpu_of_process_wall_x_workers']:.1f} % of process wall x {args.workers} "
+              f"(below 100 %: other processes took cores; 1-min load {r['loadavg_1min_before_after'][0]:.2f} "
+              f"before, {r['loadavg_1min_before_after'][1]:.2f} after, {os.cpu_count()} cores)")
+        print(f"  trials themselves fill {100 * r['trial_wall_of_process_wall_x_workers']:.1f} % of process wall x "
+              f"workers (the rest: spawn + imports, scene builds, DB writes, idle tail)")
+        for task, t in sorted(r["per_task"].items()):
+            print(f"  {task}: {t['attempts']} attempts, {t['wall_s'] / t['attempts']:.3f} s wall and "
+                  f"{t['sim_s'] / t['attempts']:.2f} s sim per attempt, mj_step {100 * t['mj_step_s'] / t['wall_s']:.1f} %")
+    yaws = [float(y) for y in args.profile_yaws.split(",")]
+    print(f"\nin-process breakdown (6 knives x yaws {args.profile_yaws} x 2 tasks, one core):", flush=True)
+    p = profile_parts(args.seed, yaws)
+    report["breakdown"] = p
+    for name, sec in sorted(p["parts_s"].items(), key=lambda kv: -kv[1]):
+        calls = p["calls"].get(name)
+        print(f"  {name:<70s} {sec:7.2f} s  {100 * sec / p['total_s']:5.1f} %"
+              + (f"  ({calls} calls)" if calls else ""))
+    print(f"  total {p['total_s']:.2f} s for {p['slots']} slots / {p['attempts']} attempts "
+          f"({p['total_s'] / p['slots']:.3f} s per slot)")
+    text = cprofile_slot(args.seed)
+    report["cprofile"] = text
+    print("\ncProfile, train-3 at yaw 50, both tasks (cProfile inflates Python-side costs):")
+    print("\n".join(line for line in text.splitlines() if line.strip())[:4000])
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
