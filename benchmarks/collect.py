@@ -52,7 +52,7 @@ def run_collection(workers: int, seed: int, extra: list[str]) -> dict:
         load_before = os.getloadavg()[0]
         cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
-        done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        done = subprocess.run(cmd, check=False, cwd=ROOT, capture_output=True, text=True)
         process_wall = time.perf_counter() - start
         cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
         load_after = os.getloadavg()[0]
@@ -212,8 +212,9 @@ def main() -> int:
         print(f"  trials themselves fill {100 * r['trial_wall_of_process_wall_x_workers']:.1f} % of process wall x "
               f"workers (the rest: spawn + imports, scene builds, DB writes, idle tail)")
         for task, t in sorted(r["per_task"].items()):
-            print(f"  {task}: {t['attempts']} attempts, {t['wall_s'] / t['attempts']:.3f} s wall and "
-                  f"{t['sim_s'] / t['attempts']:.2f} s sim per attempt, mj_step {100 * t['mj_step_s'] / t['wall_s']:.1f} %")
+            n = t["attempts"]
+            print(f"  {task}: {n} attempts, {t['wall_s'] / n:.3f} s wall and {t['sim_s'] / n:.2f} s sim per attempt, "
+                  f"mj_step {100 * t['mj_step_s'] / t['wall_s']:.1f} %")
     yaws = [float(y) for y in args.profile_yaws.split(",")]
     print(f"\nin-process breakdown (6 knives x yaws {args.profile_yaws} x 2 tasks, one core):", flush=True)
     p = profile_parts(args.seed, yaws)

@@ -42,13 +42,13 @@ import zipfile
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
 from kbgrasp import __version__
 from kbgrasp.errors import UserError
-from kbgrasp.psi import GRASP_FIELDS, GRASP_WIDTH, PSI_WIDTH, TASK_BITS
+from kbgrasp.psi import GRASP_FIELDS, PSI_WIDTH, TASK_BITS
 
 APPLICATION = "kbgrasp"
 SCHEMA_VERSION = 1
@@ -237,7 +237,7 @@ class KnowledgeBase:
             self._conn.close()
             self._conn = None  # type: ignore[assignment]
 
-    def __enter__(self) -> KnowledgeBase:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -591,5 +591,3 @@ def read_csv(path: str | Path) -> CandidateTable:
         slot_key=np.array([""] * n, dtype=str),
     )
 
-
-assert GRASP_WIDTH == 16

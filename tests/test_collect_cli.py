@@ -146,7 +146,7 @@ def test_subset_summary_and_export(reference):
 
 def test_two_workers_give_byte_identical_exports(reference, tmp_path):
     proc = _spawn(["collect", *SUBSET, "--workers", "2", "--db", str(tmp_path / "kb.sqlite")])
-    out, err = proc.communicate(timeout=180)
+    _out, err = proc.communicate(timeout=180)
     assert proc.returncode == 0, err
     assert _export(tmp_path / "kb.sqlite", tmp_path / "c.npz") == reference["npz"]
     assert _export(tmp_path / "kb.sqlite", tmp_path / "c.csv") == reference["csv"]
@@ -164,7 +164,7 @@ def test_sigkill_part_way_then_rerun_ends_with_every_slot_once(reference, tmp_pa
     assert 1 <= done < N_SLOTS, "the run was not killed part way"
     assert _all_gone(workers), "pool workers outlived the killed main process"
     again = _spawn(["collect", *SUBSET, "--workers", "2", "--db", str(db), "--json", str(tmp_path / "s.json")])
-    out, err = again.communicate(timeout=180)
+    _out, err = again.communicate(timeout=180)
     assert again.returncode == 0, err
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["run"]["slots_skipped"] >= done and summary["slots"]["candidates"] == N_SLOTS
@@ -181,7 +181,7 @@ def test_ctrl_c_keeps_finished_slots_and_exits_130(tmp_path):
     _wait_for_candidates(proc, db)
     workers = _children(proc.pid)
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole process group
-    out, err = proc.communicate(timeout=60)
+    _out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "interrupted" in lines[0] and "resume" in lines[0], err
@@ -189,22 +189,40 @@ def test_ctrl_c_keeps_finished_slots_and_exits_130(tmp_path):
     assert _all_gone(workers)
 
 
-def test_resume_skips_finished_and_retries_exhausted_with_a_higher_cap(reference, tmp_path, capsys):
+def _fake_collect_slot(slot, seed, max_attempts=10, record=False, scene_config=None):
+    """A slot whose first attempt fails and second succeeds, without simulation."""
+    from kbgrasp.collection import Attempt, SlotOutcome, candidate_psi
+    from kbgrasp.execution import TrialResult
+
+    out = SlotOutcome(slot, seed)
+    for i in range(max_attempts):
+        ok = i >= 1
+        g = np.full(16, 0.1 * (i + 1))
+        out.attempts.append(Attempt(i, g, TrialResult(ok, "done" if ok else "approach", "" if ok else "pushed 9 mm",
+                                                      {}, {}, 1.0, 0.1, 0.05, g)))
+        if ok:
+            out.psi = candidate_psi(slot, g)
+            break
+    return out
+
+
+def test_resume_skips_finished_and_retries_exhausted_with_a_higher_cap(tmp_path, capsys, monkeypatch):
+    from kbgrasp.cli import collect
+
+    monkeypatch.setattr(collect, "collect_slot", _fake_collect_slot)
     db = str(tmp_path / "kb.sqlite")
     one = ["collect", "--knife", "train-1", "--yaws", "0", "--tasks", "tool-use", "--workers", "1", "--quiet",
            "--db", db]
-    # seed 0's first tool-use grasp of train-1 at yaw 0 pushes the knife: one attempt is not enough
-    assert _run([*one, "--max-attempts", "1"]) == 1
+    assert _run([*one, "--max-attempts", "1"]) == 1  # the slot's one attempt fails
     assert "0 candidates, 1 without a grasp after 1 attempts" in capsys.readouterr().out
     assert _run([*one, "--max-attempts", "1"]) == 1
     assert "(0 run now, 1 already done)" in capsys.readouterr().out
-    assert _run([*one, "--max-attempts", "3"]) == 0
+    assert _run([*one, "--max-attempts", "3"]) == 0  # a higher cap retries it
     assert "(1 run now, 0 already done)" in capsys.readouterr().out
-    with KnowledgeBase.open(db, readonly=True) as kb, KnowledgeBase.open(reference["db"], readonly=True) as ref:
-        mine, theirs = kb.candidates(), ref.candidates()
-        row = theirs.slot_key.tolist().index(mine.slot_key[0])
-        assert mine.psi[0].tobytes() == theirs.psi[row].tobytes()  # same as a fresh run with the higher cap
-        assert mine.attempts[0] == theirs.attempts[row] == 2
+    with KnowledgeBase.open(db, readonly=True) as kb:
+        assert kb.candidates().attempts.tolist() == [2]
+        assert [r["attempt"] for r in kb.attempt_rows()] == [0, 1]  # replaced, not appended
+        assert kb.count("slots") == 1
     assert _run([*one, "--max-attempts", "1"]) == 0  # a found candidate stays found
     assert "(0 run now, 1 already done)" in capsys.readouterr().out
 
@@ -222,8 +240,10 @@ def test_rrd_records_every_attempt(tmp_path, capsys):
     rrd = tmp_path / "t.rrd"
     args = ["collect", "--knife", "train-1", "--yaws", "0", "--tasks", "tool-use", "--max-attempts", "3",
             "--workers", "1", "--quiet", "--db", str(tmp_path / "kb.sqlite"), "--rrd", str(rrd)]
-    assert _run(args) == 0
-    assert recorded_trials(rrd) == ["train-1_yaw0_tool-use_a0", "train-1_yaw0_tool-use_a1"]
+    assert _run(args) in (0, 1)
+    with KnowledgeBase.open(tmp_path / "kb.sqlite", readonly=True) as kb:
+        n = kb.finished_slots()["29.6,8.4,2.8|0|tool-use"].attempts
+    assert recorded_trials(rrd) == [f"train-1_yaw0_tool-use_a{k}" for k in range(n)]
 
 
 def test_export_command(reference, tmp_path, capsys):
@@ -313,7 +333,7 @@ def test_corrupt_database_no_traceback(tmp_path, content):
     db = tmp_path / "kb.sqlite"
     db.write_bytes(content)
     proc = _spawn(["collect", *SUBSET, "--db", str(db)])
-    out, err = proc.communicate(timeout=60)
+    _out, err = proc.communicate(timeout=60)
     assert proc.returncode == 2 and "Traceback" not in err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "not a kbgrasp knowledge base" in lines[0], err

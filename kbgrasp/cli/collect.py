@@ -172,7 +172,7 @@ class Recorder:
         try:
             self.known = set(recording.recorded_trials(path)) if append else set()
             self.writer = recording.RrdWriter(path, append=append)
-        except Exception as exc:  # a truncated or foreign file
+        except Exception as exc:  # noqa: BLE001 - rerun raises assorted types for a truncated or foreign file
             raise UserError(f"cannot record into {path}: {exc}") from None
 
     def log(self, outcome: SlotOutcome) -> None:
