@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from kbgrasp import grasp_templates as templates
 from kbgrasp import protocols
 from kbgrasp.execution import TrialLog, TrialResult, execute
 from kbgrasp.grasp import Grasp
@@ -36,7 +37,11 @@ from kbgrasp.tasks import Task
 DEFAULT_MAX_ATTEMPTS = 10
 PROTOCOLS = {Task.DELIVERY: protocols.delivery, Task.TOOL_USE: protocols.tool_use}
 
-# Sampling ranges (docs/collection.md).
+# Sampling (docs/collection.md). The first attempt of a slot jitters the task's template
+# grasp a little; retries draw from the wide ranges, so a slot whose template fails still
+# finds a grasp. Narrow first attempts keep the candidates of one task alike, as a person
+# teaching one grasp per task would: the codebook's grasp layer then groups them.
+JITTER = {"x": 0.005, "preshape": 0.02, "speed": 0.05, "strain": 0.05, "depth": 0.1, "standoff": 0.0003}
 PRESHAPE_PINCH = (1.25, 1.45)  # [rad]
 PRESHAPE_WRAP = (1.15, 1.40)  # [rad]
 PRESHAPE_SPREAD = 0.03  # [rad] per-finger deviation from the grasp's common preshape
@@ -67,9 +72,29 @@ def slot_rng(seed: int, slot: Slot) -> np.random.Generator:
     return np.random.default_rng([seed, int.from_bytes(digest[:8], "little")])
 
 
-def sample_grasp(rng: np.random.Generator, placement: KnifePlacement, task: Task) -> Grasp:
-    """Draw one grasp suited to ``task`` for the knife at ``placement``."""
+def sample_grasp(rng: np.random.Generator, placement: KnifePlacement, task: Task, attempt: int = 0) -> Grasp:
+    """Draw one grasp suited to ``task`` for the knife at ``placement``.
+
+    ``attempt`` 0 jitters the template (:data:`JITTER`); later attempts draw from the wide
+    ranges, with F3 on either face of the blade for the pinch.
+    """
     g = placement.geometry
+    side = robot_facing_side(placement.yaw_deg, placement.pos[:2])
+    if attempt == 0:
+        jitter = {k: rng.uniform(-v, v) for k, v in JITTER.items()}
+        speeds = tuple(templates.CLOSING_SPEED + jitter["speed"] + np.zeros(3))
+        strains = tuple(templates.STRAIN_TARGET + jitter["strain"] + np.zeros(3))
+        if task is Task.DELIVERY:
+            exposed = g.spine_z - g.edge_z - placement.slot_depth
+            grasp = top_pinch(g, exposed, x=templates.default_pinch_x(g) + jitter["x"], f3_side=side,
+                              depth=pinch_depth(g, exposed) * (1 + jitter["depth"]))
+            preshape = templates.PINCH_PRESHAPE + jitter["preshape"] + np.zeros(3)
+        else:
+            low, high = wrap_x_range(g)
+            x = float(np.clip(g.handle_center[0], low, high)) + jitter["x"]
+            grasp = side_wrap(g, side, x=x, standoff=templates.KNUCKLE_PROTRUSION + 0.0005 + jitter["standoff"])
+            preshape = templates.WRAP_PRESHAPE + jitter["preshape"] + np.zeros(3)
+        return Grasp(tuple(preshape), speeds, grasp.palm_pos, grasp.palm_quat, strains)
     speeds = tuple(rng.uniform(*SPEED, size=3))
     strains = tuple(rng.uniform(*STRAIN, size=3))
     if task is Task.DELIVERY:
@@ -79,8 +104,7 @@ def sample_grasp(rng: np.random.Generator, placement: KnifePlacement, task: Task
                           depth=pinch_depth(g, exposed) * rng.uniform(*PINCH_DEPTH_SCALE))
     else:
         preshape = rng.uniform(*PRESHAPE_WRAP) + rng.uniform(-PRESHAPE_SPREAD, PRESHAPE_SPREAD, size=3)
-        grasp = side_wrap(g, robot_facing_side(placement.yaw_deg, placement.pos[:2]),
-                          x=rng.uniform(*wrap_x_range(g)), standoff=rng.uniform(*WRAP_STANDOFF))
+        grasp = side_wrap(g, side, x=rng.uniform(*wrap_x_range(g)), standoff=rng.uniform(*WRAP_STANDOFF))
     return Grasp(tuple(preshape), speeds, grasp.palm_pos, grasp.palm_quat, strains)
 
 
@@ -128,7 +152,7 @@ def collect_slot(slot: Slot, seed: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS
     rng = slot_rng(seed, slot)
     outcome = SlotOutcome(slot, seed)
     for index in range(max_attempts):
-        grasp = sample_grasp(rng, scene.placement, slot.task)
+        grasp = sample_grasp(rng, scene.placement, slot.task, index)
         log = TrialLog() if record else None
         result = execute(scene, grasp, PROTOCOLS[slot.task], log=log)
         outcome.attempts.append(Attempt(index, grasp.as_vector(), result, log))

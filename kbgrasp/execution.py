@@ -147,29 +147,33 @@ class Simulation:
         self.data.ctrl[self._arm_act] = self.ik.nudge(self.arm_command(), dpos)
 
     def close_fingers(self, grasp: Grasp) -> dict[str, float]:
-        """Close until every finger holds (or the timeout); per-step clutch control."""
+        """Close until every finger holds (or the timeout); per-step clutch control.
+
+        Returns the close metrics, with each finger's measured preshape and closing speed:
+        the 90th percentile of its inner joint's speed while coupled, i.e. its free-running
+        speed (the mean would fold in the time it spends pressing on the knife).
+        """
         dt = self.model.opt.timestep
         hand, data = self.hand, self.data
         q_start = hand.inner_angles(data)
         hand.close(grasp.finger_speed, grasp.strain_target)
-        coupled_time = np.zeros(3)
-        coupled_travel = np.zeros(3)
+        speeds: list[list[float]] = [[], [], []]
+        inner_dofs = [f.inner_dadr for f in hand.fingers.values()]
         elapsed, k = 0.0, 0
         while hand.closing and elapsed < CLOSE_TIMEOUT:
-            before = hand.inner_angles(data)
             hand.update(data, dt)
             self._step(1)
             elapsed += dt
             k += 1
-            moving = np.array([s is FingerState.COUPLED for s in hand.states().values()])
-            coupled_time += moving * dt
-            coupled_travel += moving * (hand.inner_angles(data) - before)
+            for i, state in enumerate(hand.states().values()):
+                if state is FingerState.COUPLED:
+                    speeds[i].append(float(data.qvel[inner_dofs[i]]))
             if k % CONTROL_STEPS == 0:
                 self._check_faults()
                 self._record()
         if hand.closing:
             raise StageFailure("close", f"fingers still closing after {CLOSE_TIMEOUT:.1f} s")
-        speed = np.divide(coupled_travel, coupled_time, out=np.zeros(3), where=coupled_time > 0)
+        speed = [float(np.percentile(v, 90)) if v else 0.0 for v in speeds]
         return {"close_time": elapsed, **{f"f{i + 1}_q0": q for i, q in enumerate(q_start)},
                 **{f"f{i + 1}_speed": v for i, v in enumerate(speed)}}
 

@@ -32,6 +32,9 @@ FINGERS = ("f1", "f2", "f3")
 INNER_MAX = 2.4435  # [rad] 140 deg
 OUTER_MAX = 0.8378  # [rad] 48 deg
 MAX_CLOSING_SPEED = 2.44  # [rad/s] open to closed in 1.0 s (§2.1)
+# A finger asked to close slower than this closes at this speed: a grasp measured on a
+# finger that touched at once records a closing speed near 0, which would never close.
+MIN_CLOSING_SPEED = 0.5  # [rad/s]
 
 # Clutch thresholds. No published breakaway torque exists (§2.4). 1.3 N m is the value
 # foam_and_grasp_physics.md §3 found to hold a knife; with it a fingertip pushes a rigid
@@ -114,7 +117,7 @@ class BarrettHandController:
         """Start closing each finger at ``speeds`` [rad/s] until its strain gauge reads
         ``strain_targets`` [N m] (capped at the stall torque) or it stalls."""
         for finger, v, sg in zip(self.fingers.values(), speeds, strain_targets, strict=True):
-            finger.speed = float(np.clip(v, 0.0, MAX_CLOSING_SPEED))
+            finger.speed = float(np.clip(v, MIN_CLOSING_SPEED, MAX_CLOSING_SPEED))
             finger.strain_filtered = 0.0
             finger.strain_target = float(np.clip(sg, 0.0, DISTAL_STALL_TORQUE))
             finger.state = FingerState.COUPLED
