@@ -113,15 +113,25 @@ def test_update_touches_only_the_affected_branch(knife):
     assert len(kept) == 5  # five of the six knives' sub-branches are reused as they were
 
 
-def test_update_with_a_novel_knife_grows_a_dims_neuron(knife):
+def test_update_with_a_similar_novel_knife_joins_its_generalized_model(knife):
     cb = LayeredNetwork().fit(knife).codebook_
     n_dims = len(cb.roots[0].children)
     cand = knife[0].copy()
-    cand[psi.SLICE_D] = (21.1, 3.4, 1.5)  # Table IV novel knife 3
+    cand[psi.SLICE_D] = (21.1, 3.4, 1.5)  # Table IV novel knife 3: 1.4 cm from training knife 6
+    code = cb.update(cand)
+    assert len(cb.roots[0].children) == n_dims  # within delta_max = 3 cm: no new model
+    assert np.linalg.norm(cb.codes[code, psi.SLICE_D] - (21.1, 3.4, 1.5)) < 3.0
+
+
+def test_update_with_a_far_knife_grows_a_dims_neuron(knife):
+    cb = LayeredNetwork().fit(knife).codebook_
+    n_dims = len(cb.roots[0].children)
+    cand = knife[0].copy()
+    cand[psi.SLICE_D] = (40.0, 12.0, 3.5)  # a cleaver, far from every training knife
     code = cb.update(cand)
     assert len(cb.roots[0].children) == n_dims + 1
-    assert np.allclose(cb.codes[code, psi.SLICE_D], (21.1, 3.4, 1.5))
-    assert cb.select(Task.DELIVERY, (21.1, 3.4, 1.5), cand[psi.SLICE_O]) == code
+    assert np.allclose(cb.codes[code, psi.SLICE_D], (40.0, 12.0, 3.5))
+    assert cb.select(Task.DELIVERY, (40.0, 12.0, 3.5), cand[psi.SLICE_O]) == code
 
 
 def test_any_task_width(knife):

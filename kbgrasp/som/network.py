@@ -1,9 +1,10 @@
 """The four-layer network (Section IV-C/D): task -> dimensions -> orientation -> grasp.
 
 Defaults are the paper's Section VI-B settings: n = 2, sigma_h(0) = 0.1, sigma_k = 1 on
-every layer; delta = (0.5, 0.25) on layer 2 (dims, cm), (3, 2) on layer 3 (orientation)
-and (0.15, 0.1) on layer 4 (grasp); see docs/paper-notes.md for why (3, 2) goes to
-layer 3 although the paper names "the third layer" twice.
+every layer; delta = (3, 2) on layer 2 (dims, cm), (0.5, 0.25) on layer 3 (orientation)
+and (0.15, 0.1) on layer 4 (grasp). The paper's sentence names the layers "second, third,
+third"; docs/paper-notes.md says why we give (3, 2) to the dims and (0.5, 0.25) to the
+orientation.
 """
 
 from __future__ import annotations
@@ -69,8 +70,8 @@ class LayeredNetwork:
         n_iter: int | Sequence[int] = 2,
         sigma_h0: PerLayer = 0.1,
         sigma_k: PerLayer = 1.0,
-        dims_delta: tuple[float, float] = (0.5, 0.25),
-        quat_delta: tuple[float, float] = (3.0, 2.0),
+        dims_delta: tuple[float, float] = (3.0, 2.0),
+        quat_delta: tuple[float, float] = (0.5, 0.25),
         grasp_delta: tuple[float, float] = (0.15, 0.1),
         log_base: float = 2.0,
         max_steps: int = 1000,
