@@ -1,0 +1,106 @@
+"""Grasp knives from a codebook (Section V): select a code by eq 13, execute its grasp,
+learn from each success.
+
+A replay trial is a (knife, yaw, task) the robot is asked to grasp. The planner knows the
+knife only by its bounding box and pose (Section II): the query is (task bits, dims [cm],
+yaw quaternion). The selected code's omega^G is executed with the same execution and
+task tests as collection (:mod:`kbgrasp.execution`, :mod:`kbgrasp.protocols`); a success
+becomes a candidate psi (with G as measured) that updates the codebook (Section V-B).
+
+Trials run in rounds of :data:`ROUND_SIZE`: the codebook is frozen within a round and
+updated after it in trial order, so the results do not depend on how many worker
+processes execute a round.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import Executor
+from dataclasses import dataclass
+
+import numpy as np
+
+from kbgrasp.collection import PROTOCOLS, Slot, candidate_psi
+from kbgrasp.execution import TrialLog, TrialResult, execute
+from kbgrasp.grasp import Grasp
+from kbgrasp.knife import KnifeDims
+from kbgrasp.psi import yaw_quat
+from kbgrasp.scene import SceneConfig, build_scene
+from kbgrasp.som import Codebook
+from kbgrasp.tasks import Task
+
+ROUND_SIZE = 8
+
+
+@dataclass(frozen=True)
+class Query:
+    """What the planner is told: the task and the knife's bounding box and yaw."""
+
+    knife: KnifeDims
+    yaw_deg: float
+    task: Task
+
+    @property
+    def slot(self) -> Slot:
+        return Slot(self.knife, self.yaw_deg, self.task)
+
+
+@dataclass
+class ReplayTrial:
+    query: Query
+    code: int  # index of the selected code, -1 for a grasp chosen without a codebook
+    grasp: np.ndarray  # (16,) as commanded
+    result: TrialResult
+    psi: np.ndarray | None  # (24,) the executed candidate, None on failure
+    log: TrialLog | None = None
+
+
+def execute_grasp(query: Query, grasp: np.ndarray, code: int, scene_config: SceneConfig | None = None,
+                  record: bool = False) -> ReplayTrial:
+    """Execute one grasp vector G on the knife of ``query`` (runs in a worker)."""
+    base = scene_config or SceneConfig(query.knife)
+    config = SceneConfig(query.knife, query.yaw_deg, base.timestep, base.noslip_iterations, base.impratio,
+                         base.friction_scale)
+    log = TrialLog() if record else None
+    result = execute(build_scene(config), Grasp.from_vector(grasp), PROTOCOLS[query.task], log=log)
+    psi = candidate_psi(query.slot, result.measured_grasp) if result.success else None
+    return ReplayTrial(query, code, np.asarray(grasp, dtype=float), result, psi, log)
+
+
+def select(codebook: Codebook, query: Query) -> int:
+    """Eq 13 for a query: the code nearest to its task, dims [cm] and yaw quaternion."""
+    return codebook.select(query.task, query.knife.as_cm, yaw_quat(query.yaw_deg))
+
+
+def replay(codebook: Codebook, queries: Sequence[Query], update: bool = True,
+           executor: Executor | None = None, scene_config: SceneConfig | None = None,
+           record: bool = False, perceive: Callable[[Query], Query] | None = None) -> Iterator[ReplayTrial]:
+    """Grasp every query with the codebook's selection, yielding trials in query order.
+
+    Args:
+        update: learn each success (Section V-B) after its round.
+        executor: runs a round's trials in parallel (e.g. a ProcessPoolExecutor); None runs
+            them here, one by one.
+        perceive: what the planner believes (e.g. noisy dims or yaw); the robot still acts
+            on the true knife. Default: the truth.
+    """
+    for start in range(0, len(queries), ROUND_SIZE):
+        batch = queries[start:start + ROUND_SIZE]
+        codes = [select(codebook, perceive(q) if perceive else q) for q in batch]
+        jobs = [(q, codebook.grasps[c].copy(), c, scene_config, record) for q, c in zip(batch, codes)]
+        trials = _run(jobs, executor)
+        for trial in trials:
+            if update and trial.psi is not None:
+                codebook.update(trial.psi)
+            yield trial
+
+
+def _run(jobs: Iterable[tuple], executor: Executor | None) -> list[ReplayTrial]:
+    jobs = list(jobs)
+    if executor is None:
+        return [execute_grasp(*job) for job in jobs]
+    return list(executor.map(_execute_job, jobs))
+
+
+def _execute_job(job: tuple) -> ReplayTrial:
+    return execute_grasp(*job)
