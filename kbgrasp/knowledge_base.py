@@ -39,16 +39,18 @@ import platform
 import sqlite3
 import time
 import zipfile
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Self
+from typing import Any, Self, TypeVar
 
 import numpy as np
 
 from kbgrasp import __version__
 from kbgrasp.errors import UserError
 from kbgrasp.psi import GRASP_FIELDS, PSI_WIDTH, TASK_BITS
+
+T = TypeVar("T")
 
 APPLICATION = "kbgrasp"
 SCHEMA_VERSION = 1
@@ -389,6 +391,56 @@ class KnowledgeBase:
             raise UserError(f"codebook {stored_name!r} in {self.path} has schema {schema!r}; "
                             f"this kbgrasp reads {SCHEMA!r}")
         return Codebook.from_bytes(bytes(data)), json.loads(parameters)
+
+    def update_codebook(self, name: str, apply: Callable[[Any], T], n_updates: int = 1) -> tuple[Any, T]:
+        """Read-modify-write the latest codebook ``name`` in one ``BEGIN IMMEDIATE`` transaction.
+
+        ``apply(codebook)`` changes the codebook in place (e.g. ``Codebook.update`` for each
+        new success). Concurrent updaters (two ``kbgrasp replay`` processes) take turns, and
+        each applies its change to the other's result, so no update is lost. The updated
+        codebook is stored as the latest of ``name`` with ``updates`` counted in its
+        parameters; intermediate updated versions are dropped, the built one (parameter
+        ``built``) is kept. Returns (the updated codebook, what ``apply`` returned).
+
+        Raises:
+            UserError: there is no codebook ``name``.
+        """
+        from kbgrasp.som.codebook import SCHEMA, Codebook
+
+        with self._transaction():
+            row = self._conn.execute(
+                "SELECT id, schema, data, parameters FROM codebooks WHERE name = ? ORDER BY id DESC LIMIT 1",
+                (name,)).fetchone()
+            if row is None:
+                raise UserError(f"{self.path} holds no codebook named {name!r}; run kbgrasp build first")
+            previous, schema, data, parameters = row
+            if schema != SCHEMA:
+                raise UserError(f"codebook {name!r} in {self.path} has schema {schema!r}; this kbgrasp reads {SCHEMA!r}")
+            codebook = Codebook.from_bytes(bytes(data))
+            result = apply(codebook)
+            params = json.loads(parameters)
+            params.update({"built": False, "updates": int(params.get("updates", 0)) + int(n_updates)})
+            self._conn.execute(
+                "INSERT INTO codebooks (name, schema, data, parameters, created) VALUES (?, ?, ?, ?, ?)",
+                (name, SCHEMA, sqlite3.Binary(codebook.to_bytes()), _json(params), _now()))
+            if not json.loads(parameters).get("built", False):
+                self._conn.execute("DELETE FROM codebooks WHERE id = ?", (previous,))
+        return codebook, result
+
+    def load_built_codebook(self, name: str) -> tuple[Any, dict[str, Any]]:
+        """The latest codebook ``name`` as ``kbgrasp build`` stored it (before any update).
+
+        Raises:
+            UserError: there is none.
+        """
+        from kbgrasp.som.codebook import Codebook
+
+        for data, parameters in self._conn.execute(
+                "SELECT data, parameters FROM codebooks WHERE name = ? ORDER BY id DESC", (name,)):
+            params = json.loads(parameters)
+            if params.get("built", False):
+                return Codebook.from_bytes(bytes(data)), params
+        raise UserError(f"{self.path} holds no built codebook named {name!r}; run kbgrasp build first")
 
     def codebook_names(self) -> list[str]:
         return [r[0] for r in self._conn.execute("SELECT DISTINCT name FROM codebooks ORDER BY name")]

@@ -72,13 +72,24 @@ def select(codebook: Codebook, query: Query) -> int:
     return codebook.select(query.task, query.knife.as_cm, yaw_quat(query.yaw_deg))
 
 
-def replay(codebook: Codebook, queries: Sequence[Query], update: bool = True,
+Learner = Callable[[Codebook, list[np.ndarray]], Codebook]
+
+
+def learn_in_memory(codebook: Codebook, candidates: list[np.ndarray]) -> Codebook:
+    """Section V-B: each executed success updates the codebook, in trial order."""
+    for psi in candidates:
+        codebook.update(psi)
+    return codebook
+
+
+def replay(codebook: Codebook, queries: Sequence[Query], learn: Learner | None = learn_in_memory,
            executor: Executor | None = None, scene_config: SceneConfig | None = None,
            record: bool = False, perceive: Callable[[Query], Query] | None = None) -> Iterator[ReplayTrial]:
     """Grasp every query with the codebook's selection, yielding trials in query order.
 
     Args:
-        update: learn each success (Section V-B) after its round.
+        learn: called after each round with the round's successes (their psi), returns the
+            codebook to select from next; None never learns (the "without updates" baseline).
         executor: runs a round's trials in parallel (e.g. a ProcessPoolExecutor); None runs
             them here, one by one.
         perceive: what the planner believes (e.g. noisy dims or yaw); the robot still acts
@@ -89,10 +100,10 @@ def replay(codebook: Codebook, queries: Sequence[Query], update: bool = True,
         codes = [select(codebook, perceive(q) if perceive else q) for q in batch]
         jobs = [(q, codebook.grasps[c].copy(), c, scene_config, record) for q, c in zip(batch, codes)]
         trials = _run(jobs, executor)
-        for trial in trials:
-            if update and trial.psi is not None:
-                codebook.update(trial.psi)
-            yield trial
+        yield from trials
+        successes = [t.psi for t in trials if t.psi is not None]
+        if learn is not None and successes:
+            codebook = learn(codebook, successes)
 
 
 def _run(jobs: Iterable[tuple], executor: Executor | None) -> list[ReplayTrial]:

@@ -13,12 +13,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import multiprocessing as mp
 import os
 import re
-import signal
 import sys
-import threading
 import time
 from collections import Counter
 from collections.abc import Iterator, Sequence
@@ -45,11 +42,9 @@ from kbgrasp.errors import UserError
 from kbgrasp.knife import TRAINING_KNIVES, KnifeDims, knife_label
 from kbgrasp.knowledge_base import KnowledgeBase, SlotStatus, check_database_path
 from kbgrasp.tasks import Task
+from kbgrasp.workers import spawn_pool
 
 DEFAULT_DB = Path("results/kb.sqlite")
-# Worker processes run one slot at a time on one core: keep BLAS/OpenMP from adding threads.
-SINGLE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-PARENT_POLL_S = 0.5  # [s] how often a worker checks that the main process is alive
 
 
 def parse_max_attempts(text: str) -> int:
@@ -114,20 +109,6 @@ def is_finished(status: SlotStatus | None, max_attempts: int) -> bool:
 # -- running ----------------------------------------------------------------------------------------
 
 
-def _init_worker(parent_pid: int) -> None:
-    # Ctrl-C reaches the whole process group; the main process alone handles it.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # Should the main process die (kill -9), a worker would finish its slot (up to ten
-    # attempts) before it sees the closed pipe; leave as soon as the parent is gone instead.
-    threading.Thread(target=_exit_with_parent, args=(parent_pid,), daemon=True).start()
-
-
-def _exit_with_parent(parent_pid: int) -> None:
-    while os.getppid() == parent_pid:
-        time.sleep(PARENT_POLL_S)
-    os._exit(1)
-
-
 def _run_slot(job: tuple[Slot, int, int, bool]) -> SlotOutcome:
     slot, seed, max_attempts, record = job
     return collect_slot(slot, seed, max_attempts=max_attempts, record=record)
@@ -142,10 +123,7 @@ def run_slots(slots: Sequence[Slot], seed: int, max_attempts: int, workers: int,
         for job in jobs:
             yield _run_slot(job)
         return
-    for name in SINGLE_THREAD_ENV:
-        os.environ.setdefault(name, "1")  # inherited by the spawned workers
-    pool = mp.get_context("spawn").Pool(min(workers, len(jobs)), initializer=_init_worker,
-                                         initargs=(os.getpid(),))
+    pool = spawn_pool(min(workers, len(jobs)))
     try:
         yield from pool.imap_unordered(_run_slot, jobs, chunksize=1)
         pool.close()

@@ -53,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     rows = []
     print(f"{'knife':<14} {'yaw':>6} {'task':<9} {'result':<6} {'drop mm':>8} {'rot deg':>8}  note")
     trials = run_smoke(knives, yaws, args.tasks, args.noslip)
-    for trial in tqdm(trials, total=total, desc="smoke grasps", unit="grasp", leave=False):
+    for trial in tqdm(trials, total=total, desc="smoke grasps", unit="grasp", leave=False,
+                      disable=None):
         row = _row(trial)
         rows.append(row)
         note = "" if row["success"] else f"{row['stage']}: {row['reason']}"
