@@ -95,13 +95,17 @@ class Simulation:
         self._arm_act = arm_actuator_ids(self.model)
         self._knife = self.model.body(KNIFE_BODY).id
         self._palm = self.model.site(PALM_SITE).id
-        geom_body = self.model.geom_bodyid
-        self._knife_geoms = np.flatnonzero(geom_body == self._knife)
         self._hand_geoms = {i for i in range(self.model.ngeom) if self.model.geom(i).name.startswith(HAND_PREFIX)}
         self._part_of = {gid: part for part, ids in scene.knife_geom_ids.items() for gid in ids}
         self.reference: tuple[np.ndarray, np.ndarray] | None = None
         self._board = self.model.geom(BOARD_GEOM).id
         scene.set_board_collision(False)
+        self._geom_names = [self.model.geom(i).name for i in range(self.model.ngeom)]
+        self._knife_geom_mask = np.zeros(self.model.ngeom, dtype=bool)
+        self._knife_geom_mask[list(self._part_of)] = True
+        self._board_mask = np.zeros(self.model.ngeom, dtype=bool)
+        self._board_mask[self._board] = True
+        self._wrench = np.zeros(6)
 
     # -- time stepping ----------------------------------------------------------------
 
@@ -244,21 +248,27 @@ class Simulation:
 
     def knife_contacts(self) -> list[tuple[str, str, float, np.ndarray]]:
         """Contacts on the knife: (knife part, other geom name, normal force [N], world position)."""
-        out = []
-        wrench = np.zeros(6)
-        for i in range(self.data.ncon):
-            c = self.data.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if g1 in self._part_of or g2 in self._part_of:
-                mine, other = (g1, g2) if g1 in self._part_of else (g2, g1)
-                mujoco.mj_contactForce(self.model, self.data, i, wrench)
-                out.append((self._part_of[mine], self.model.geom(other).name, float(wrench[0]), c.pos.copy()))
-        return out
+        return [self._contact(i) for i in self._contacts_with(self._knife_geom_mask)]
+
+    def _contacts_with(self, geom_mask: np.ndarray) -> np.ndarray:
+        """Indices of the active contacts that involve a geom where ``geom_mask`` is true."""
+        if self.data.ncon == 0:
+            return np.empty(0, dtype=int)
+        pairs = self.data.contact.geom
+        return np.flatnonzero(geom_mask[pairs].any(axis=1))
+
+    def _contact(self, i: int) -> tuple[str, str, float, np.ndarray]:
+        contact = self.data.contact[i]
+        g1, g2 = int(contact.geom1), int(contact.geom2)
+        mine, other = (g1, g2) if g1 in self._part_of else (g2, g1)
+        mujoco.mj_contactForce(self.model, self.data, i, self._wrench)
+        return self._part_of[mine], self._geom_names[other], float(self._wrench[0]), contact.pos.copy()
 
     def board_force(self) -> tuple[float, set[str]]:
         """Normal force [N] the cutting board puts on the knife, and the knife parts it touches."""
         total, parts = 0.0, set()
-        for part, other, force, _ in self.knife_contacts():
+        for i in self._contacts_with(self._board_mask):
+            part, other, force, _ = self._contact(i)
             if other == BOARD_GEOM:
                 total += force
                 parts.add(part)

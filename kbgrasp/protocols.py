@@ -150,10 +150,10 @@ def _carry_direction(sim: Simulation) -> np.ndarray:
 CUT_FORCE = 5.0  # [N] the stroke must hold at least this
 CUT_FORCE_TARGET = 8.0  # [N] the force loop's set point, above CUT_FORCE so its ripple stays above
 CONTACT_FORCE = 0.2  # [N] the edge has reached the board
-DESCENT_SPEED = 0.06  # [m/s]
+DESCENT_SPEED = 0.1  # [m/s]
 FORCE_GAIN = 0.01  # [m/(N s)] integral force loop on the palm height (twice §6.1's, to settle in PRESS_TIME)
 MAX_NUDGE = 0.0015  # [m] per control update
-PRESS_TIME = 1.0  # [s] ramp to the set point and settle
+PRESS_TIME = 0.6  # [s] ramp to the set point and settle (1.0 s held no better: min force 5.8 vs 5.6 N)
 # The draw runs at constant speed (5 cm/s): with a min-jerk profile (peak 9.4 cm/s) the
 # edge of the heavy knives hopped off the board for tens of ms in mid-draw.
 DRAW_DISTANCE = 0.05  # [m] along the blade, toward the handle (away from the board's end)
