@@ -1,0 +1,144 @@
+"""Baseline grasp selectors to compare the codebook with (issue 5, "Baselines on the same trials").
+
+Each selector has what :func:`kbgrasp.replay.replay` uses of a codebook: ``select(task,
+dims_cm, quat) -> int`` and ``grasps`` (J, 16), so every method runs through the same
+selection call, execution and task tests.
+
+* :func:`nearest_candidate`: every knowledge-base candidate is a code (no clustering);
+* :func:`kmeans_codebook` / :func:`kmedoids_codebook`: each task's candidates clustered
+  separately (scikit-learn's KMeans, the ``kmedoids`` package's FasterPAM) into as many
+  clusters as our codebook has codes for that task; a centroid (its quaternions
+  renormalized) or a medoid is a code;
+* :class:`RandomCandidate`: a candidate of the requested task drawn at random, seeded by
+  the query, so a trial's grasp does not depend on trial order or worker count.
+
+Clustering runs on psi's raw (D, O, G) columns, the space the network clusters in.
+Selection is eq 13 restricted to the task, as :meth:`kbgrasp.som.codebook.Codebook.select`:
+``|d - D|^2 + 2 - 2|q . O|`` (the squared distance to the nearer of O and -O).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping
+
+import kmedoids
+import numpy as np
+from sklearn.cluster import KMeans
+
+from kbgrasp import psi as layout
+from kbgrasp.knowledge_base import CandidateTable
+from kbgrasp.som import Codebook
+from kbgrasp.tasks import Task
+
+HAND_QUAT = slice(layout.SLICE_G.start + 9, layout.SLICE_G.start + 13)  # G's hand orientation (w x y z)
+
+
+class FlatCodebook:
+    """Codes as rows of psi (J, 24) without a tree; eq 13 restricted to the task's codes."""
+
+    def __init__(self, codes: np.ndarray) -> None:
+        codes = np.asarray(codes, dtype=float)
+        if codes.ndim != 2 or codes.shape[1] != layout.PSI_WIDTH or len(codes) == 0:
+            raise ValueError(f"codes must be a non-empty (J, {layout.PSI_WIDTH}) array, got {codes.shape}")
+        self.codes = codes
+        self.grasps = codes[:, layout.SLICE_G]
+
+    @property
+    def n_codes(self) -> int:
+        return self.codes.shape[0]
+
+    def task_codes(self, task: Task) -> np.ndarray:
+        """Indices of the codes of ``task``."""
+        return np.flatnonzero(np.all(self.codes[:, layout.SLICE_T] == layout.task_code(task), axis=1))
+
+    def select(self, task: Task, dims: object, quat: object) -> int:
+        """Eq 13 over (D, O) among the codes of ``task``."""
+        idx = self.task_codes(task)
+        if idx.size == 0:
+            raise ValueError(f"no code for task {Task(task).value}")
+        q = np.asarray(quat, dtype=float)
+        q = q / np.linalg.norm(q)
+        diff = self.codes[idx][:, layout.SLICE_D] - np.asarray(dims, dtype=float)
+        cost = np.einsum("ij,ij->i", diff, diff) + 2.0 - 2.0 * np.abs(self.codes[idx][:, layout.SLICE_O] @ q)
+        return int(idx[np.argmin(cost)])
+
+
+def nearest_candidate(table: CandidateTable) -> FlatCodebook:
+    """Every candidate a code: eq 13 picks the nearest raw candidate of the task."""
+    return FlatCodebook(table.psi)
+
+
+def codes_per_task(codebook: Codebook) -> dict[Task, int]:
+    """How many codes our codebook has for each task (the clustering baselines' sizes)."""
+    sizes: dict[Task, int] = {}
+    for task in Task:
+        bits = layout.task_code(task)
+        sizes[task] = int(np.sum(np.all(codebook.codes[:, layout.SLICE_T] == bits, axis=1)))
+    return sizes
+
+
+def _task_rows(table: CandidateTable, task: Task) -> np.ndarray:
+    rows = table.psi[np.all(table.psi[:, layout.SLICE_T] == layout.task_code(task), axis=1)]
+    return rows
+
+
+def _check_size(task: Task, k: int, n: int) -> None:
+    if not 1 <= k <= n:
+        raise ValueError(f"cannot cluster {n} {task.value} candidates into {k} clusters")
+
+
+def _unit(q: np.ndarray) -> np.ndarray:
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def kmeans_codebook(table: CandidateTable, sizes: Mapping[Task, int], seed: int = 0) -> FlatCodebook:
+    """k-means (scikit-learn, k-means++, 10 inits) of each task's candidates on (D, O, G);
+    centroids' O and hand quaternions renormalized."""
+    codes = []
+    for task, k in sizes.items():
+        rows = _task_rows(table, task)
+        if k == 0:
+            continue
+        _check_size(task, k, len(rows))
+        model = KMeans(n_clusters=k, n_init=10, random_state=seed).fit(rows[:, layout.SLICE_D.start:])
+        centres = np.empty((k, layout.PSI_WIDTH))
+        centres[:, layout.SLICE_T] = layout.task_code(task)
+        centres[:, layout.SLICE_D.start:] = model.cluster_centers_
+        centres[:, layout.SLICE_O] = _unit(centres[:, layout.SLICE_O])
+        centres[:, HAND_QUAT] = _unit(centres[:, HAND_QUAT])
+        codes.append(centres)
+    return FlatCodebook(np.vstack(codes))
+
+
+def kmedoids_codebook(table: CandidateTable, sizes: Mapping[Task, int], seed: int = 0) -> FlatCodebook:
+    """k-medoids (FasterPAM, Euclidean on (D, O, G)) of each task's candidates; medoids are
+    candidates, so their psi rows are codes as they are."""
+    codes = []
+    for task, k in sizes.items():
+        rows = _task_rows(table, task)
+        if k == 0:
+            continue
+        _check_size(task, k, len(rows))
+        X = rows[:, layout.SLICE_D.start:]
+        dissimilarity = np.sqrt(((X[:, None, :] - X[None, :, :]) ** 2).sum(axis=2))
+        result = kmedoids.fasterpam(dissimilarity, k, random_state=seed, init="random")
+        codes.append(rows[np.sort(np.asarray(result.medoids, dtype=int))])
+    return FlatCodebook(np.vstack(codes))
+
+
+class RandomCandidate(FlatCodebook):
+    """A candidate of the requested task, drawn from a generator seeded by (seed, query)."""
+
+    def __init__(self, table: CandidateTable, seed: int = 0) -> None:
+        super().__init__(table.psi)
+        self.seed = seed
+
+    def select(self, task: Task, dims: object, quat: object) -> int:
+        idx = self.task_codes(task)
+        if idx.size == 0:
+            raise ValueError(f"no candidate for task {Task(task).value}")
+        key = np.concatenate([layout.task_code(task), np.asarray(dims, float), np.asarray(quat, float)])
+        digest = hashlib.sha256(key.tobytes()).digest()
+        rng = np.random.default_rng([self.seed, int.from_bytes(digest[:8], "little")])
+        return int(idx[rng.integers(idx.size)])

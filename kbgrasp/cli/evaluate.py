@@ -1,0 +1,144 @@
+"""``kbgrasp evaluate``: baselines, generalization, robustness and the learning curve in one run."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from kbgrasp.build import DEFAULT_NAME
+from kbgrasp.cli.collect import DEFAULT_DB
+from kbgrasp.cli.options import _argtype, add_db, add_knife, add_seed, add_tasks, add_workers, add_yaws
+from kbgrasp.cli.replay import check_output
+from kbgrasp.errors import UserError
+from kbgrasp.evaluation import Sizes, evaluate
+from kbgrasp.knife import NOVEL_KNIVES
+from kbgrasp.knowledge_base import KnowledgeBase
+from kbgrasp.report import evaluation_tables
+from kbgrasp.workers import spawn_executor
+
+DEFAULT_OUT = Path("results/evaluation")
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise ValueError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise ValueError(f"{value} must be >= 0")
+    return value
+
+
+def _positive(text: str) -> int:
+    value = _count(text)
+    if value < 1:
+        raise ValueError(f"{value} must be >= 1")
+    return value
+
+
+def _number(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"{text!r} is not a number") from None
+    if not value >= 0 or value == float("inf"):
+        raise ValueError(f"{text} must be a finite number >= 0")
+    return value
+
+
+def _numbers(text: str) -> tuple[float, ...]:
+    values = tuple(_number(p) for p in text.split(",") if p.strip())
+    if not values or min(values) <= 0:
+        raise ValueError(f"{text!r} must be numbers > 0")
+    return values
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    d = Sizes()
+    parser = subparsers.add_parser(
+        "evaluate",
+        help="compare the codebook with baselines; generalization, robustness, learning curve",
+        description=(
+            "Run, on an in-memory copy of the built codebook (the stored one is never changed; the "
+            "knowledge base is opened read-only), every measurement of docs/evaluation.md through the "
+            "same execution and task tests as replay: (1) on the Table IV knives x the training yaws x "
+            "both tasks, the nearest raw candidate, k-means and k-medoids codebooks of our size, a random "
+            "candidate of the task, our codebook without and with updates; (2) generalization: off-grid "
+            "yaws and random knives inside and beyond the training dims; (3) robustness: noise on the "
+            "perceived dims and yaw, friction x0.8 and x1.2, half the timestep; (4) a learning curve. "
+            "Each success rate comes with its 95 % Wilson interval. Writes DIR/evaluation.json (every "
+            "trial and summary) and DIR/evaluation.md (the tables). The defaults run about 2 400 trials: "
+            "about 7 minutes on 2 cores; the options below scale each part."
+        ),
+    )
+    add_db(parser, DEFAULT_DB)
+    parser.add_argument("--codebook", default=DEFAULT_NAME, metavar="NAME",
+                        help=f"the built codebook to evaluate (default: {DEFAULT_NAME})")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+                        help=f"directory for evaluation.json and evaluation.md (default: {DEFAULT_OUT})")
+    parser.add_argument("--json", type=Path, metavar="PATH",
+                        help="write the JSON here instead of DIR/evaluation.json")
+    add_seed(parser)
+    add_workers(parser)
+    group = parser.add_argument_group("sizes")
+    add_knife(group, default=",".join(NOVEL_KNIVES))
+    add_yaws(group)
+    add_tasks(group)
+    group.add_argument("--sweep-knives", type=_argtype(_count), default=d.sweep_knives, metavar="N",
+                       help=f"random knives inside the training dims, and as many beyond (default: {d.sweep_knives})")
+    group.add_argument("--sweep-yaws", type=_argtype(_count), default=d.sweep_yaws, metavar="N",
+                       help=f"random yaws per sweep knife (default: {d.sweep_yaws})")
+    group.add_argument("--margin", type=_argtype(_number), default=d.margin, metavar="FRACTION",
+                       help=f"how far beyond the training dims the outside knives go (default: {d.margin:g})")
+    group.add_argument("--robust-stride", type=_argtype(_positive), default=d.robust_stride, metavar="N",
+                       help=f"robustness runs every N-th yaw (default: {d.robust_stride})")
+    group.add_argument("--dims-noise", type=_argtype(_number), default=d.dims_noise_cm, metavar="CM",
+                       help=f"sigma of the perceived dims' noise [cm] (default: {d.dims_noise_cm:g})")
+    group.add_argument("--yaw-noise", type=_argtype(_number), default=d.yaw_noise_deg, metavar="DEG",
+                       help=f"sigma of the perceived yaw's noise [deg] (default: {d.yaw_noise_deg:g})")
+    group.add_argument("--frictions", type=_argtype(_numbers), default=d.frictions, metavar="F,F",
+                       help="friction scales (default: " + ",".join(f"{f:g}" for f in d.frictions) + ")")
+    group.add_argument("--timestep", type=_argtype(_number), default=d.timestep, metavar="S",
+                       help=f"the perturbed timestep [s] (default: {d.timestep:g}, half the nominal)")
+    group.add_argument("--curve-block", type=_argtype(_positive), default=d.curve_block, metavar="N",
+                       help=f"trials per learning-curve block (default: {d.curve_block})")
+    group.add_argument("--curve-orders", type=_argtype(_count), default=d.curve_orders, metavar="N",
+                       help=f"seeded random orders of the learning curve (default: {d.curve_orders})")
+    parser.set_defaults(func=run)
+
+
+def sizes_of(args: argparse.Namespace) -> Sizes:
+    d = Sizes()
+    return Sizes(knives=tuple(args.knife) if args.knife else d.knives,
+                 yaws=tuple(args.yaws) if args.yaws else d.yaws, tasks=tuple(args.tasks),
+                 sweep_knives=args.sweep_knives, sweep_yaws=args.sweep_yaws, margin=args.margin,
+                 robust_stride=args.robust_stride, dims_noise_cm=args.dims_noise, yaw_noise_deg=args.yaw_noise,
+                 frictions=tuple(args.frictions), timestep=args.timestep, curve_block=args.curve_block,
+                 curve_orders=args.curve_orders)
+
+
+def run(args: argparse.Namespace) -> int:
+    sizes = sizes_of(args)
+    check_output(args.out, "--out", directory=True)
+    check_output(args.json, "--json")
+    with KnowledgeBase.open(args.db, readonly=True) as kb:
+        kb.load_built_codebook(args.codebook)  # refuse before any work
+        executor = spawn_executor(args.workers) if args.workers > 1 else None
+        try:
+            result = evaluate(kb, sizes, args.seed, executor, args.codebook)
+        finally:
+            if executor is not None:
+                executor.shutdown(cancel_futures=True)
+    result["timing"]["workers"] = args.workers
+    tables = evaluation_tables(result)
+    print(tables)
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        json_path = args.json or args.out / "evaluation.json"
+        json_path.write_text(json.dumps(result, indent=1) + "\n")
+        (args.out / "evaluation.md").write_text("# Evaluation\n\n" + tables + "\n")
+    except OSError as exc:
+        raise UserError(f"cannot write the results: {exc}") from None
+    print(f"wrote {json_path} and {args.out / 'evaluation.md'}")
+    return 0

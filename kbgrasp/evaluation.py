@@ -1,0 +1,436 @@
+"""Measure the codebook on novel knives: baselines, generalization, robustness, learning curve.
+
+One run (:func:`evaluate`) executes every experiment of issue 5 through the replay
+machinery (:func:`kbgrasp.replay.replay` for the runs that learn,
+:func:`kbgrasp.replay.execute_grasp` for the rest), so every method gets the identical
+execution and task tests and differs only in the grasp it selects:
+
+* **comparison** on the Table IV knives x the 36 training yaws x both tasks: the nearest
+  raw candidate, k-means and k-medoids codebooks of our size, a random candidate of the
+  task (:mod:`kbgrasp.baselines`), our codebook without updates and with updates;
+* **generalization** (our codebook, no updates): off-grid yaws (5, 15, ..., 355) on the
+  same knives; random knives inside the training box (Table III's dims) and up to
+  ``margin`` beyond it, a few random yaws each;
+* **robustness** (no updates) on every ``robust_stride``-th yaw of the comparison: Gaussian
+  noise on the perceived dims and yaw (the robot acts on the true knife), friction scaled,
+  a smaller timestep; against the same trials of the comparison run;
+* **learning curve**: the comparison trials in a seeded random order, with updates;
+  success per block of trials against the updates made before it, beside the same
+  trials without updates.
+
+The codebook is an in-memory copy of the *built* codebook in the knowledge base, which is
+opened read-only: an evaluation never changes the stored codebook. Every random choice
+takes a generator seeded from ``seed`` and what it is for, and every trial is a function of
+its job only, so the figures do not depend on ``workers``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+import warnings
+from collections import Counter
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from tqdm import tqdm
+
+from kbgrasp import baselines
+from kbgrasp.errors import UserError
+from kbgrasp.knife import NOVEL_KNIVES, PRESETS, TRAINING_KNIVES, KnifeDims, knife_label
+from kbgrasp.knife_geometry import build_knife
+from kbgrasp.knowledge_base import KnowledgeBase
+from kbgrasp.replay import ROUND_SIZE, Query, ReplayTrial, execute_grasp, learn_in_memory, replay, select
+from kbgrasp.scene import SceneConfig
+from kbgrasp.som import Codebook, GrowthCapWarning
+from kbgrasp.tasks import Task
+
+Z95 = 1.959963984540054  # the 97.5 % quantile of the standard normal
+TRAINING_YAWS = tuple(float(10 * i) for i in range(36))
+
+# Method names, in the order tables list them.
+NEAREST, KMEANS, KMEDOIDS, RANDOM = "nearest candidate", "k-means", "k-medoids", "random candidate"
+OURS, OURS_UPDATES = "ours, no updates", "ours, with updates"
+METHODS = (NEAREST, KMEANS, KMEDOIDS, RANDOM, OURS, OURS_UPDATES)
+
+
+# -- statistics -----------------------------------------------------------------------------------
+
+
+def wilson_interval(successes: int, trials: int, z: float = Z95) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (95 % for the default z)."""
+    if trials <= 0:
+        return (0.0, 1.0)
+    p, n = successes / trials, trials
+    centre, half = p + z * z / (2 * n), z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return (max(0.0, (centre - half) / (1 + z * z / n)), min(1.0, (centre + half) / (1 + z * z / n)))
+
+
+@dataclass(frozen=True)
+class Rate:
+    """A success count with its rate and 95 % Wilson interval."""
+
+    successes: int
+    trials: int
+
+    @property
+    def rate(self) -> float | None:
+        return self.successes / self.trials if self.trials else None
+
+    def as_dict(self) -> dict[str, Any]:
+        low, high = wilson_interval(self.successes, self.trials)
+        return {"successes": self.successes, "trials": self.trials, "rate": self.rate, "low": low, "high": high}
+
+
+def rate_of(rows: Sequence[dict[str, Any]]) -> Rate:
+    return Rate(sum(bool(r["success"]) for r in rows), len(rows))
+
+
+# -- what is measured -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """How much each experiment runs (docs/evaluation.md has the defaults' cost)."""
+
+    knives: tuple[KnifeDims, ...] = tuple(PRESETS[k] for k in NOVEL_KNIVES)
+    yaws: tuple[float, ...] = TRAINING_YAWS
+    tasks: tuple[Task, ...] = tuple(Task)
+    off_grid_offset_deg: float = 5.0
+    sweep_knives: int = 10  # random knives inside the training box, and as many outside it
+    sweep_yaws: int = 4  # random yaws per sweep knife
+    margin: float = 0.15  # how far beyond the training box the outside knives may go (fraction)
+    robust_stride: int = 2  # robustness runs every robust_stride-th yaw of the comparison
+    dims_noise_cm: float = 0.5
+    yaw_noise_deg: float = 5.0
+    frictions: tuple[float, ...] = (0.8, 1.2)
+    timestep: float = 0.001  # [s], half the default
+    curve_block: int = 24  # trials per learning-curve block
+    curve_orders: int = 1  # seeded random orders of the learning curve
+
+    def __post_init__(self) -> None:
+        for name in ("sweep_knives", "sweep_yaws", "curve_orders"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0")
+        if self.robust_stride < 1 or self.curve_block < 1:
+            raise ValueError("robust_stride and curve_block must be >= 1")
+        if not (self.knives and self.yaws and self.tasks):
+            raise ValueError("the comparison needs at least one knife, yaw and task")
+        if self.margin < 0 or self.dims_noise_cm < 0 or self.yaw_noise_deg < 0:
+            raise ValueError("margin and noise levels must be >= 0")
+        if self.timestep <= 0 or any(f <= 0 for f in self.frictions):
+            raise ValueError("timestep and friction scales must be > 0")
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["knives"] = [list(k.as_cm) for k in self.knives]
+        d["tasks"] = [t.value for t in self.tasks]
+        return d
+
+
+class Selector(Protocol):
+    """What replay uses of a codebook."""
+
+    grasps: np.ndarray
+
+    def select(self, task: Task, dims: object, quat: object) -> int: ...
+
+
+@dataclass
+class Experiment:
+    """One set of trials run with one selector and one physics setting."""
+
+    name: str
+    group: str  # comparison, generalization, robustness, learning curve
+    queries: list[Query]
+    selector: Selector
+    learn: bool = False
+    scene_config: SceneConfig | None = None  # solver settings (its knife and yaw are the query's)
+    perceive: Callable[[Query], Query] | None = None
+    cost: float = 1.0  # relative time per trial, to schedule the slowest first
+    trials: list[ReplayTrial] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class PerceivedKnife:
+    """Bounding-box dims [cm] as the planner perceives them; not a buildable knife, so
+    not a :class:`KnifeDims` (a noisy width can fall below the thickness)."""
+
+    length_cm: float
+    width_cm: float
+    thickness_cm: float
+
+    @property
+    def as_cm(self) -> tuple[float, float, float]:
+        return (self.length_cm, self.width_cm, self.thickness_cm)
+
+
+def query_rng(seed: int, purpose: int, query: Query) -> np.random.Generator:
+    """A generator for one query's random draw: a function of the seed, the purpose and the query."""
+    key = np.array([*query.knife.as_cm, query.yaw_deg, list(Task).index(query.task)], dtype=float)
+    return np.random.default_rng([seed, purpose, *np.frombuffer(key.tobytes(), dtype=np.uint32).tolist()])
+
+
+class NoisyPerception:
+    """Gaussian noise on the perceived dims [cm] and yaw [deg], seeded per query."""
+
+    PURPOSE = 7
+
+    def __init__(self, seed: int, dims_sigma_cm: float, yaw_sigma_deg: float) -> None:
+        self.seed, self.dims_sigma_cm, self.yaw_sigma_deg = seed, dims_sigma_cm, yaw_sigma_deg
+
+    def __call__(self, query: Query) -> Query:
+        rng = query_rng(self.seed, self.PURPOSE, query)
+        dims = np.maximum(np.asarray(query.knife.as_cm) + rng.normal(0.0, self.dims_sigma_cm, 3), 0.1)
+        yaw = query.yaw_deg + rng.normal(0.0, self.yaw_sigma_deg)
+        return Query(PerceivedKnife(*map(float, dims)), float(yaw), query.task)  # type: ignore[arg-type]
+
+
+def training_box() -> tuple[np.ndarray, np.ndarray]:
+    """Per-dim min and max [cm] of the Table III knives."""
+    dims = np.array([PRESETS[k].as_cm for k in TRAINING_KNIVES])
+    return dims.min(axis=0), dims.max(axis=0)
+
+
+def buildable(dims: Sequence[float]) -> KnifeDims | None:
+    """``dims`` as a knife the scene can build, or None."""
+    try:
+        knife = KnifeDims(*map(float, dims))
+        build_knife(knife)
+    except ValueError:
+        return None
+    return knife
+
+
+def sample_knives(rng: np.random.Generator, n: int, margin: float, outside: bool) -> list[KnifeDims]:
+    """``n`` random knives (dims rounded to 0.1 cm, as in the tables) uniform in the training
+    box, or (``outside``) in the box stretched by ``margin`` of each bound but not inside the box."""
+    lo, hi = training_box()
+    if outside:
+        lo, hi = lo * (1 - margin), hi * (1 + margin)
+    inner_lo, inner_hi = training_box()
+    knives: list[KnifeDims] = []
+    for _ in range(1000 * max(n, 1)):
+        if len(knives) == n:
+            break
+        dims = np.round(rng.uniform(lo, hi), 1)
+        inside = bool(np.all((dims >= inner_lo) & (dims <= inner_hi)))
+        if inside == outside:
+            continue
+        knife = buildable(dims)
+        if knife is not None:
+            knives.append(knife)
+    if len(knives) < n:
+        raise ValueError(f"could not draw {n} buildable knives {'outside' if outside else 'inside'} the box")
+    return knives
+
+
+def sweep_queries(rng: np.random.Generator, knives: Sequence[KnifeDims], n_yaws: int,
+                  tasks: Sequence[Task]) -> list[Query]:
+    return [Query(k, float(np.round(y, 1)), t) for k in knives for y in rng.uniform(0.0, 360.0, n_yaws)
+            for t in tasks]
+
+
+def comparison_queries(sizes: Sizes) -> list[Query]:
+    return [Query(k, float(y), t) for k in sizes.knives for y in sizes.yaws for t in sizes.tasks]
+
+
+def plan(codebook: Codebook, table: Any, sizes: Sizes, seed: int) -> list[Experiment]:
+    """Every experiment of an evaluation, its trials not yet run."""
+    queries = comparison_queries(sizes)
+    per_task = baselines.codes_per_task(codebook)
+    fresh = lambda: Codebook.from_bytes(codebook.to_bytes())  # noqa: E731 - an in-memory copy per run
+    ours = fresh()
+    experiments = [
+        Experiment(NEAREST, "comparison", queries, baselines.nearest_candidate(table)),
+        Experiment(KMEANS, "comparison", queries, baselines.kmeans_codebook(table, per_task, seed)),
+        Experiment(KMEDOIDS, "comparison", queries, baselines.kmedoids_codebook(table, per_task, seed)),
+        Experiment(RANDOM, "comparison", queries, baselines.RandomCandidate(table, seed)),
+        Experiment(OURS, "comparison", queries, ours),
+        Experiment(OURS_UPDATES, "comparison", queries, fresh(), learn=True),
+    ]
+    off_grid = [Query(k, float((y + sizes.off_grid_offset_deg) % 360), t)
+                for k in sizes.knives for y in sizes.yaws for t in sizes.tasks]
+    experiments.append(Experiment("off-grid yaws", "generalization", off_grid, ours))
+    for name, outside, purpose in (("random dims inside", False, 1), ("random dims outside", True, 2)):
+        rng = np.random.default_rng([seed, purpose])
+        knives = sample_knives(rng, sizes.sweep_knives, sizes.margin, outside)
+        experiments.append(Experiment(name, "generalization", sweep_queries(rng, knives, sizes.sweep_yaws,
+                                                                             sizes.tasks), ours))
+    robust = robust_queries(sizes)
+    experiments.append(Experiment("perception noise", "robustness", robust, ours,
+                                  perceive=NoisyPerception(seed, sizes.dims_noise_cm, sizes.yaw_noise_deg)))
+    solver = lambda **kw: SceneConfig(sizes.knives[0], **kw)  # noqa: E731 - knife and yaw come from the query
+    for f in sizes.frictions:
+        experiments.append(Experiment(f"friction x{f:g}", "robustness", robust, ours,
+                                      scene_config=solver(friction_scale=f)))
+    experiments.append(Experiment(f"timestep {1000 * sizes.timestep:g} ms", "robustness", robust, ours,
+                                  scene_config=solver(timestep=sizes.timestep),
+                                  cost=SceneConfig(sizes.knives[0]).timestep / sizes.timestep))
+    for k in range(sizes.curve_orders):
+        order = np.random.default_rng([seed, 10 + k]).permutation(len(queries))
+        experiments.append(Experiment(f"learning order {k + 1}", "learning curve",
+                                      [queries[i] for i in order], fresh(), learn=True))
+    return [e for e in experiments if e.queries]
+
+
+def robust_queries(sizes: Sizes) -> list[Query]:
+    yaws = sizes.yaws[::sizes.robust_stride]
+    return [Query(k, float(y), t) for k in sizes.knives for y in yaws for t in sizes.tasks]
+
+
+# -- running ------------------------------------------------------------------------------------------
+
+
+def _execute(job: tuple) -> ReplayTrial:
+    return execute_grasp(*job)
+
+
+def run(experiments: Sequence[Experiment], executor: Executor | None, bar: tqdm | None = None) -> None:
+    """Run every experiment's trials, filling ``Experiment.trials`` (in query order).
+
+    Runs that learn go first, side by side (threads sharing ``executor``, so a round's wait
+    for its slowest trial is filled by the other runs' trials); then every fixed-selection
+    trial in one batch, the slowest experiments first.
+    """
+    learning = [e for e in experiments if e.learn]
+
+    def learn_run(e: Experiment) -> list[ReplayTrial]:
+        out = []
+        for trial in replay(e.selector, e.queries, learn_in_memory, executor, e.scene_config, perceive=e.perceive):
+            out.append(trial)
+            if bar is not None:
+                bar.update(1)
+        return out
+
+    if executor is None or len(learning) < 2:
+        for e in learning:
+            e.trials = learn_run(e)
+    else:
+        with ThreadPoolExecutor(len(learning)) as threads:
+            for e, trials in zip(learning, threads.map(learn_run, learning)):
+                e.trials = trials
+    fixed = sorted((e for e in experiments if not e.learn), key=lambda e: -e.cost)
+    jobs, owners = [], []
+    for e in fixed:
+        for q in e.queries:
+            code = select(e.selector, e.perceive(q) if e.perceive else q)
+            jobs.append((q, np.array(e.selector.grasps[code], dtype=float), code, e.scene_config, False))
+            owners.append(e)
+        e.trials = []
+    results = map(_execute, jobs) if executor is None else executor.map(_execute, jobs, chunksize=2)
+    for owner, trial in zip(owners, results):
+        owner.trials.append(trial)
+        if bar is not None:
+            bar.update(1)
+
+
+# -- summaries --------------------------------------------------------------------------------------
+
+_NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
+
+
+def trial_row(trial: ReplayTrial, perceived: Query | None = None) -> dict[str, Any]:
+    """One trial as JSON (the fields of ``kbgrasp replay --json`` that evaluations use)."""
+    q, r = trial.query, trial.result
+    row = {"knife": list(q.knife.as_cm), "name": knife_label(q.knife), "yaw_deg": q.yaw_deg,
+           "task": q.task.value, "code": trial.code, "success": r.success,
+           "failure_stage": None if r.success else r.stage, "failure_reason": None if r.success else r.reason,
+           "wall_time": r.wall_time, "step_time": r.step_time}
+    if perceived is not None:
+        row["perceived_knife"] = [round(v, 4) for v in perceived.knife.as_cm]
+        row["perceived_yaw_deg"] = round(perceived.yaw_deg, 4)
+    return row
+
+
+def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Rate with interval, failures by stage and by reason (numbers masked), rates per knife and task."""
+    failed = [r for r in rows if not r["success"]]
+
+    def by(key: str) -> dict[str, Any]:
+        groups: dict[str, list] = {}
+        for r in rows:
+            groups.setdefault(r[key], []).append(r)
+        return {k: rate_of(v).as_dict() for k, v in groups.items()}
+
+    reasons = Counter(f"{r['failure_stage']}: {_NUMBER.sub('#', r['failure_reason'])}" for r in failed)
+    return {**rate_of(rows).as_dict(),
+            "failures_by_stage": dict(Counter(r["failure_stage"] for r in failed).most_common()),
+            "failure_reasons": dict(reasons.most_common()),
+            "by_knife": by("name"), "by_task": by("task")}
+
+
+def learning_curve(with_updates: Sequence[dict[str, Any]], without: dict[tuple, dict[str, Any]],
+                   block: int) -> list[dict[str, Any]]:
+    """Per block of ``block`` trials (in replay order): updates stored before the block's
+    first trial, success with updates, and success of the same trials without updates."""
+    n = len(with_updates)
+    done = np.cumsum([0] + [bool(r["success"]) for r in with_updates])
+    out = []
+    for start in range(0, n, block):
+        rows = with_updates[start:start + block]
+        paired = [without[_key(r)] for r in rows if _key(r) in without]
+        out.append({"first_trial": start, "trials": len(rows),
+                    "updates_before": int(done[(start // ROUND_SIZE) * ROUND_SIZE]),
+                    "with_updates": rate_of(rows).as_dict(),
+                    "without_updates": rate_of(paired).as_dict() if paired else None,
+                    "cumulative_with_updates": rate_of(with_updates[:start + len(rows)]).as_dict()})
+    return out
+
+
+def _key(row: dict[str, Any]) -> tuple:
+    return (tuple(row["knife"]), row["yaw_deg"], row["task"])
+
+
+def evaluate(kb: KnowledgeBase, sizes: Sizes = Sizes(), seed: int = 0, executor: Executor | None = None,
+             codebook_name: str = "som", progress: bool = True) -> dict[str, Any]:
+    """Run every experiment on an in-memory copy of the built codebook; JSON-able results."""
+    table = kb.candidates()
+    if len(table) == 0:
+        raise UserError(f"{kb.path} holds no grasp candidates; run kbgrasp collect first")
+    codebook, params = kb.load_built_codebook(codebook_name)
+    started = time.perf_counter()
+    experiments = plan(codebook, table, sizes, seed)
+    total = sum(len(e.queries) for e in experiments)
+    with warnings.catch_warnings(record=True) as caught, \
+            tqdm(total=total, desc="evaluate", unit="trial", disable=None if progress else True,
+                 dynamic_ncols=True) as bar:
+        warnings.simplefilter("always", GrowthCapWarning)
+        run(experiments, executor, bar)
+    wall = time.perf_counter() - started
+    rows = {e.name: [trial_row(t, e.perceive(t.query) if e.perceive else None) for t in e.trials]
+            for e in experiments}
+    by_name = {e.name: e for e in experiments}
+    result: dict[str, Any] = {
+        "seed": seed, "sizes": sizes.as_dict(),
+        "knowledge_base": {"path": str(kb.path), "candidates": len(table)},
+        "codebook": {"name": codebook_name, "codes": codebook.n_codes,
+                     "codes_per_task": {t.value: n for t, n in baselines.codes_per_task(codebook).items()},
+                     "parameters": params},
+        "groups": {}, "trials": rows,
+    }
+    for e in experiments:
+        result["groups"].setdefault(e.group, {})[e.name] = summarize(rows[e.name])
+    if OURS in rows:
+        robust_keys = {(tuple(q.knife.as_cm), q.yaw_deg, q.task.value) for q in robust_queries(sizes)}
+        nominal = [r for r in rows[OURS] if _key(r) in robust_keys]
+        result["groups"]["robustness"] = {"nominal": summarize(nominal), **result["groups"].get("robustness", {})}
+        result["groups"]["generalization"] = {"on-grid yaws (ours, no updates)": summarize(rows[OURS]),
+                                              **result["groups"].get("generalization", {})}
+        without = {_key(r): r for r in rows[OURS]}
+        result["learning_curve"] = {
+            "block": sizes.curve_block,
+            "orders": [{"name": e.name, "blocks": learning_curve(rows[e.name], without, sizes.curve_block),
+                        "updates": sum(r["success"] for r in rows[e.name])}
+                       for e in experiments if e.group == "learning curve"]}
+    result["sweep_knives"] = {name: sorted({tuple(q.knife.as_cm) for q in by_name[name].queries})
+                              for name in ("random dims inside", "random dims outside") if name in by_name}
+    trial_wall = sum(r["wall_time"] for v in rows.values() for r in v)
+    result["timing"] = {"wall_s": wall, "trials": total, "trial_wall_sum_s": trial_wall,
+                        "workers": getattr(executor, "_max_workers", 1),
+                        "growth_warnings": sum(issubclass(w.category, GrowthCapWarning) for w in caught)}
+    return result

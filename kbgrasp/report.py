@@ -1,0 +1,186 @@
+"""Tables and figures of an evaluation (:func:`kbgrasp.evaluation.evaluate`) and of a replay run.
+
+Markdown tables (:func:`evaluation_tables`) serve ``kbgrasp evaluate`` and the demo's
+``report.md``; the PNG plots (matplotlib, Agg backend, no display) serve the report.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402 - the backend must be chosen first
+import numpy as np  # noqa: E402
+
+from kbgrasp.evaluation import METHODS, rate_of  # noqa: E402
+
+GROUP_TITLES = {"comparison": "Baselines on the same trials", "generalization": "Generalization",
+                "robustness": "Robustness", "learning curve": "Learning-curve runs (with updates)"}
+
+
+def pct(r: dict[str, Any]) -> str:
+    """``97.7 % [94.7, 99.0]``: a rate and its 95 % Wilson interval."""
+    if not r["trials"]:
+        return "-"
+    return f"{100 * r['rate']:.1f} % [{100 * r['low']:.1f}, {100 * r['high']:.1f}]"
+
+
+def _failures(s: dict[str, Any]) -> str:
+    return ", ".join(f"{stage} {n}" for stage, n in s["failures_by_stage"].items()) or "-"
+
+
+def rate_table(summaries: dict[str, dict[str, Any]], label: str = "method") -> str:
+    """Markdown: one row per summary, with successes, rate [interval] and failures by stage."""
+    lines = [f"| {label} | successes | rate [95 % Wilson] | failures by stage |", "|---|---:|---|---|"]
+    for name, s in summaries.items():
+        lines.append(f"| {name} | {s['successes']}/{s['trials']} | {pct(s)} | {_failures(s)} |")
+    return "\n".join(lines)
+
+
+def reasons_table(summaries: dict[str, dict[str, Any]]) -> str:
+    """Markdown: every failure reason (numbers masked as #) per method."""
+    lines = ["| method | n | failure reason |", "|---|---:|---|"]
+    for name, s in summaries.items():
+        for reason, n in s["failure_reasons"].items():
+            lines.append(f"| {name} | {n} | {reason} |")
+    return "\n".join(lines) if len(lines) > 2 else "No failures."
+
+
+def knife_table(summaries: dict[str, dict[str, Any]]) -> str:
+    """Markdown: success per knife (columns) for each method (rows)."""
+    knives = sorted({k for s in summaries.values() for k in s["by_knife"]})
+    lines = ["| method | " + " | ".join(knives) + " |", "|---|" + "---:|" * len(knives)]
+    for name, s in summaries.items():
+        cells = [f"{s['by_knife'][k]['successes']}/{s['by_knife'][k]['trials']}" if k in s["by_knife"] else "-"
+                 for k in knives]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def curve_table(result: dict[str, Any]) -> str:
+    lines = ["| order | trials | updates before | with updates | same trials, no updates |", "|---|---|---:|---|---|"]
+    for order in result.get("learning_curve", {}).get("orders", []):
+        for b in order["blocks"]:
+            without = pct(b["without_updates"]) if b["without_updates"] else "-"
+            lines.append(f"| {order['name']} | {b['first_trial'] + 1}-{b['first_trial'] + b['trials']} | "
+                         f"{b['updates_before']} | {pct(b['with_updates'])} | {without} |")
+    return "\n".join(lines)
+
+
+def evaluation_tables(result: dict[str, Any]) -> str:
+    """Every table of an evaluation, as markdown sections."""
+    groups = result["groups"]
+    out = []
+    for group, title in GROUP_TITLES.items():
+        if group not in groups:
+            continue
+        out += [f"### {title}", "", rate_table(groups[group]), ""]
+        if group == "comparison":
+            out += ["Per knife:", "", knife_table(groups[group]), "", "Failure reasons:", "",
+                    reasons_table(groups[group]), ""]
+    if result.get("learning_curve", {}).get("orders"):
+        out += ["### Learning curve", "", f"Blocks of {result['learning_curve']['block']} trials in replay order.",
+                "", curve_table(result), ""]
+    sweep = result.get("sweep_knives", {})
+    if sweep:
+        out += ["### Random knives of the sweep [cm]", ""]
+        out += [f"- {name}: " + "; ".join(",".join(f"{v:g}" for v in k) for k in knives)
+                for name, knives in sweep.items()]
+        out.append("")
+    t = result["timing"]
+    out.append(f"{t['trials']} trials in {t['wall_s']:.0f} s on {t['workers']} worker(s) "
+               f"(sum of trial times {t['trial_wall_sum_s']:.0f} s).")
+    return "\n".join(out)
+
+
+# -- figures ---------------------------------------------------------------------------------------
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_rates(summaries: dict[str, dict[str, Any]], path: Path, title: str) -> Path:
+    """Horizontal bars of success rates with their Wilson intervals."""
+    names = list(summaries)
+    rates = np.array([100 * (summaries[n]["rate"] or 0) for n in names])
+    low = rates - np.array([100 * summaries[n]["low"] for n in names])
+    high = np.array([100 * summaries[n]["high"] for n in names]) - rates
+    fig, ax = plt.subplots(figsize=(7, 0.45 * len(names) + 1.2))
+    y = np.arange(len(names))[::-1]
+    ax.barh(y, rates, xerr=[low, high], color="#4c72b0", capsize=3)
+    for yi, n, r in zip(y, names, rates):
+        ax.text(1, yi, f"{summaries[n]['successes']}/{summaries[n]['trials']}", va="center", color="white",
+                fontsize=8)
+    ax.set_yticks(y, names)
+    ax.set_xlim(0, 100)
+    ax.set_xlabel("success [%] (bars: 95 % Wilson interval)")
+    ax.set_title(title)
+    return _save(fig, path)
+
+
+def plot_knife_yaw(rows: Sequence[dict[str, Any]], path: Path, title: str) -> Path:
+    """Success (green) and failure (red) per knife (rows) and yaw (columns), one panel per task."""
+    tasks = sorted({r["task"] for r in rows})
+    knives = sorted({r["name"] for r in rows})
+    yaws = sorted({r["yaw_deg"] for r in rows})
+    fig, axes = plt.subplots(len(tasks), 1, figsize=(10, 1.0 + 0.45 * len(knives) * len(tasks)), squeeze=False)
+    cmap = matplotlib.colors.ListedColormap(["#d62728", "#2ca02c", "#dddddd"])
+    for ax, task in zip(axes[:, 0], tasks):
+        grid = np.full((len(knives), len(yaws)), 2.0)
+        for r in rows:
+            if r["task"] == task:
+                grid[knives.index(r["name"]), yaws.index(r["yaw_deg"])] = float(r["success"])
+        ax.imshow(grid, cmap=cmap, vmin=0, vmax=2, aspect="auto")
+        ax.set_yticks(range(len(knives)), knives)
+        step = max(1, len(yaws) // 12)
+        ax.set_xticks(range(0, len(yaws), step), [f"{yaws[i]:g}" for i in range(0, len(yaws), step)])
+        sub = rate_of([r for r in rows if r["task"] == task])
+        ax.set_title(f"{task}: {sub.successes}/{sub.trials}", fontsize=9)
+    axes[-1, 0].set_xlabel("yaw [deg]  (green: success, red: failure)")
+    fig.suptitle(title, fontsize=10)
+    return _save(fig, path)
+
+
+def plot_learning_curve(result: dict[str, Any], path: Path) -> Path:
+    """Block success with updates vs the updates made before the block, beside no updates."""
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for order in result["learning_curve"]["orders"]:
+        blocks = order["blocks"]
+        x = [b["updates_before"] for b in blocks]
+        for key, style, label in (("with_updates", "o-", "with updates"), ("without_updates", "s--", "no updates")):
+            if any(b[key] is None for b in blocks):
+                continue
+            r = np.array([100 * b[key]["rate"] for b in blocks])
+            err = [r - [100 * b[key]["low"] for b in blocks], [100 * b[key]["high"] for b in blocks] - r]
+            ax.errorbar(x, r, yerr=err, fmt=style, capsize=3, label=f"{order['name']}, {label}")
+    ax.set_xlabel("codebook updates before the block")
+    ax.set_ylabel(f"block success [%] ({result['learning_curve']['block']} trials)")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title("Learning curve on the novel knives (bars: 95 % Wilson interval)")
+    return _save(fig, path)
+
+
+def write_evaluation_plots(result: dict[str, Any], out: Path) -> dict[str, Path]:
+    """The evaluation's PNGs in ``out``: baselines, generalization and robustness, learning curve."""
+    groups = result["groups"]
+    plots = {}
+    if "comparison" in groups:
+        ordered = {m: groups["comparison"][m] for m in METHODS if m in groups["comparison"]}
+        plots["comparison"] = plot_rates(ordered, out / "baselines.png", "Baselines on the same trials")
+    moved = {**{f"gen.: {k}": v for k, v in groups.get("generalization", {}).items()},
+             **{f"rob.: {k}": v for k, v in groups.get("robustness", {}).items()}}
+    if moved:
+        plots["generalization"] = plot_rates(moved, out / "generalization_robustness.png",
+                                             "Our codebook (no updates): generalization and robustness")
+    if result.get("learning_curve", {}).get("orders"):
+        plots["learning_curve"] = plot_learning_curve(result, out / "learning_curve.png")
+    return plots
