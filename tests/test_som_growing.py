@@ -11,6 +11,7 @@ from kbgrasp.som import DensityGrowing, GrowingSOM, GrowthCapWarning, initial_co
 from kbgrasp.som.datasets import study_2d
 from kbgrasp.som.density import cfs
 from kbgrasp.som.growing import assess
+from kbgrasp.som.metrics import regions_captured
 
 
 def blobs(seed, n_blobs=5, spread=0.03):
@@ -78,10 +79,40 @@ def test_warm_start_from_given_neurons():
 def test_last_neuron_failing_condition_2_is_split_not_removed():
     # Two tight pairs 1.2 apart: one neuron between them holds condition 1 (0.6 < 1) but not
     # condition 2 (0.6 > 0.5); removing the only neuron would leave nothing, so its furthest
-    # member is inserted instead, and each pair gets its neuron.
+    # member is inserted instead. In the same pass (no refinement yet) the old neuron, no
+    # longer the last, still fails condition 2 and is removed; its pair then breaks condition
+    # 1 at the new neuron and gets its own: one neuron per pair after a single pass.
     X = np.array([[-0.6, 0.0], [-0.6, 0.01], [0.6, 0.0], [0.6, 0.01]])
     g = GrowingSOM(1.0, 0.5, 2, 0.01, 0.5, n_init=1).fit(X)
-    assert g.converged_ and g.weights_.shape[0] == 2 and g.n_inserted_ == 1 and g.n_removed_ == 0
+    assert g.converged_ and g.weights_.shape[0] == 2 and g.n_passes_ == 1
+    assert (g.n_inserted_, g.n_removed_) == (2, 1)
+    assert sorted(np.round(g.weights_[:, 0], 6)) == [-0.6, 0.6]
+
+
+def test_removal_is_followed_by_insertions_before_the_refinement():
+    # Tight clusters A, B, C at x = 0, 1, 2.2; the neurons start at 1.6 and 0, so after the
+    # first refinement neuron 0 sits between B and C: condition 1 holds (0.6 < 0.7), condition
+    # 2 fails (0.6 > 0.3), and it is removed. Its members go (eq 1) to the neuron at A, which
+    # the same pass visits next: condition 1 fails, C's furthest point is inserted, then B's;
+    # one refinement follows (Section IV-D: "once the process of insertion and removal is
+    # completed"). A refinement right after the removal would first drag that neuron to B.
+    rng = np.random.default_rng(0)
+    X = np.concatenate([c + rng.uniform(-0.01, 0.01, 10) for c in (0.0, 1.0, 2.2)])[:, None]
+    g = GrowingSOM(0.7, 0.3, 2, 0.1, 0.5).fit(X, init=[[1.6], [0.0]])
+    assert g.converged_ and g.n_passes_ == 1 and (g.n_removed_, g.n_inserted_) == (1, 2)
+    assert np.allclose(np.sort(g.weights_[:, 0]), [0.0, 1.0, 2.2], atol=0.02)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_study_growth_ends_at_one_neuron_per_region(seed):
+    # Section VI-A: delta_max 0.2, delta_min 0.1, n = 3, sigma_h(0) = 0.1 -> 11 neurons covering
+    # the 7 dense regions and the 4 corners (docs/paper-notes.md, "Table II").
+    X, labels = study_2d(seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GrowthCapWarning)
+        g = GrowingSOM().fit(X)
+    assert g.converged_ and g.weights_.shape[0] == 11
+    assert regions_captured(X, labels, g.weights_) == 11
 
 
 @pytest.mark.parametrize("kwargs, words", [

@@ -3,14 +3,22 @@
 Conditions for neuron j over its members {i : alpha_i = j}:
   (1) ||psi_i - omega_j|| < delta_max for every member;
   (2) mean distortion  Jbar_j = (1/|members|) sum ||psi_i - omega_j|| < delta_min.
-Table II is read as "while either condition is *false*" (docs/paper-notes.md). Neurons are
-visited in index order (an inserted neuron is appended, so it is visited later in the
-sweep); while neuron j fails: condition 1 false -> insert its furthest member as a new
-neuron; else condition 2 false -> remove j; then refine all neurons with BLSOM. Sweeps
-repeat until every neuron holds both conditions. A neuron left without members is removed
-(it would be a code with no candidate). The dynamics stop with a GrowthCapWarning after
-``max_steps`` actions, or as soon as a state (neurons, position in the sweep) repeats,
-because the dynamics are deterministic and would cycle forever.
+Table II is read as "while either condition is *false*" (docs/paper-notes.md). One
+*pass* is Table II's loop over the groups: neurons are visited in index order and, while
+neuron j fails, condition 1 false -> its furthest member becomes a new neuron (appended,
+so the pass reaches it later); else condition 2 false -> j is removed (its members go to
+their nearest remaining neurons, and the pass moves on to the next neuron). Every check
+uses the *current* assignment (eq 1 re-run after each insertion or removal). Once the
+pass of insertion and removal is complete, BLSOM refines all neurons (the text of IV-D:
+"Once the process of insertion and removal is completed, the locations of neurons are
+refined by the BLSOM"), and passes repeat until every neuron holds both conditions.
+Refining after every single action instead makes the heirs of a removed neuron drift
+into the gap it left, where they hold condition 1 and fail condition 2 in turn: that
+reading cycles on the 2-D study (docs/paper-notes.md has the measurements).
+A neuron left without members is removed (it would be a code with no candidate); the
+last neuron is split, never removed. The dynamics stop with a GrowthCapWarning after
+``max_steps`` actions, or as soon as the neurons at the start of a pass repeat, because
+the dynamics are deterministic and would cycle forever.
 """
 
 from __future__ import annotations
@@ -70,6 +78,32 @@ def assess(X: np.ndarray, W: np.ndarray, delta_max: float, delta_min: float, ant
     return Assessment(labels, dist, count, furthest < delta_max, jbar < delta_min)
 
 
+def _grow_pass(
+    X: np.ndarray, W: np.ndarray, a: Assessment, delta_max: float, delta_min: float, antipodal: bool,
+    stats: dict[str, int | bool], max_steps: int,
+) -> np.ndarray:
+    """One pass of Table II's loop over the groups, judged on the current assignment (no refinement)."""
+    j = 0
+    while j < W.shape[0]:
+        if a.ok[j]:
+            j += 1
+            continue
+        if stats["steps"] >= max_steps:
+            break
+        if a.count[j] == 0 or (a.cond1[j] and W.shape[0] > 1):
+            W = np.delete(W, j, axis=0)  # empty, or condition 2 false: remove; index j is now the next neuron
+            stats["removed"] += 1
+        else:
+            # condition 1 false (or the last neuron fails condition 2): insert the furthest member
+            members = a.labels == j
+            i = np.flatnonzero(members)[np.argmax(a.dist[members])]
+            W = np.vstack([W, canonical_sign(X[i:i + 1]) if antipodal else X[i:i + 1]])
+            stats["inserted"] += 1
+        stats["steps"] += 1
+        a = assess(X, W, delta_max, delta_min, antipodal)
+    return W
+
+
 def grow(
     X: np.ndarray,
     W: np.ndarray,
@@ -82,18 +116,15 @@ def grow(
 ) -> tuple[np.ndarray, Assessment, dict[str, int | bool]]:
     """Run Table II from the neurons W (validated inputs); returns neurons, assessment, counters."""
     W = refine(X, W, n_iter, sigma_h0, antipodal)
-    stats: dict[str, int | bool] = {"steps": 0, "inserted": 0, "removed": 0, "converged": False}
-    seen: set[tuple[int, bytes]] = set()
-    j = 0
+    stats: dict[str, int | bool] = {"steps": 0, "inserted": 0, "removed": 0, "passes": 0, "converged": False}
+    seen: set[bytes] = set()
     while True:
         a = assess(X, W, delta_max, delta_min, antipodal)
         bad = np.flatnonzero(~a.ok)
         if bad.size == 0:
             stats["converged"] = True
             return W, a, stats
-        later = bad[bad >= j]
-        j = int(later[0] if later.size else bad[0])
-        if stats["steps"] >= max_steps or (j, W.tobytes()) in seen:
+        if stats["steps"] >= max_steps or W.tobytes() in seen:
             why = f"after {max_steps} steps" if stats["steps"] >= max_steps else "in a cycle"
             warnings.warn(
                 f"growing dynamics stopped {why} with {bad.size} of {W.shape[0]} neurons "
@@ -102,18 +133,9 @@ def grow(
                 stacklevel=3,
             )
             return W, a, stats
-        seen.add((j, W.tobytes()))
-        members = a.labels == j
-        if a.count[j] == 0 or (a.cond1[j] and W.shape[0] > 1):
-            W = np.delete(W, j, axis=0)  # empty, or condition 2 false: remove
-            stats["removed"] += 1
-        else:
-            # condition 1 false (or the last neuron fails condition 2): insert the furthest member
-            i = np.flatnonzero(members)[np.argmax(a.dist[members])]
-            new = canonical_sign(X[i:i + 1]) if antipodal else X[i:i + 1]
-            W = np.vstack([W, new])
-            stats["inserted"] += 1
-        stats["steps"] += 1
+        seen.add(W.tobytes())
+        W = _grow_pass(X, W, a, delta_max, delta_min, antipodal, stats, max_steps)
+        stats["passes"] += 1
         W = refine(X, W, n_iter, sigma_h0, antipodal)
 
 
@@ -137,7 +159,8 @@ class GrowingSOM:
     Attributes
     ----------
     weights_, labels_, quantization_error_, n_features_in_,
-    n_steps_, n_inserted_, n_removed_, converged_.
+    n_steps_ (insertions + removals), n_inserted_, n_removed_, n_passes_ (BLSOM refinements
+    after the first), converged_.
     """
 
     def __init__(
@@ -190,6 +213,7 @@ class GrowingSOM:
         self.n_steps_ = int(stats["steps"])
         self.n_inserted_ = int(stats["inserted"])
         self.n_removed_ = int(stats["removed"])
+        self.n_passes_ = int(stats["passes"])
         self.converged_ = bool(stats["converged"])
         return self
 

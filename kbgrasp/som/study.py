@@ -70,7 +70,8 @@ def run_study(X: np.ndarray, labels: np.ndarray, params: StudyParams = StudyPara
         grow, t = _timed(lambda: GrowingSOM(params.delta_max, params.delta_min, params.grow_n_iter,
                                             params.sigma_h0, params.sigma_k).fit(X))
         out["fig5_growing"] = score(X, labels, grow.weights_, t, converged=grow.converged_,
-                                    steps=grow.n_steps_, inserted=grow.n_inserted_, removed=grow.n_removed_)
+                                    steps=grow.n_steps_, inserted=grow.n_inserted_, removed=grow.n_removed_,
+                                    passes=grow.n_passes_)
         dens, t = _timed(lambda: DensityGrowing(params.delta_max, params.delta_min, random_state=seed).fit(X))
         out["fig5_density"] = score(X, labels, dens.weights_, t, converged=dens.converged_,
                                     created=dens.n_created_, merged=dens.n_merged_)
