@@ -84,7 +84,8 @@ def trial_row(trial: ReplayTrial) -> dict[str, Any]:
         "failure_reason": None if r.success else r.reason,
         "max_slip_mm": 1000 * slip["max_slip"] if "max_slip" in slip else None,
         "max_rotation_deg": math.degrees(slip["max_rotation"]) if "max_rotation" in slip else None,
-        "sim_time": r.sim_time, "wall_time": r.wall_time,
+        "sim_time": r.sim_time, "wall_time": r.wall_time, "step_time": r.step_time,
+        "grasp": trial.grasp.tolist(),  # G as commanded: the trial again is execute_grasp(query, grasp)
     }
 
 
@@ -122,6 +123,10 @@ def run(args: argparse.Namespace) -> int:
     record = args.rrd is not None or args.video is not None
     with KnowledgeBase.open(args.db) as kb, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", GrowthCapWarning)
+        if kb.count("candidates") == 0:
+            raise UserError(f"{args.db} holds no grasp candidates; run kbgrasp collect first")
+        if args.codebook not in kb.codebook_names():
+            raise UserError(f"{args.db} holds no codebook named {args.codebook!r}; run kbgrasp build first")
         codebook, params = kb.load_codebook(args.codebook)
         learner = None if args.no_update else KnowledgeBaseLearner(kb, args.codebook)
         print(f"codebook {args.codebook!r}: {codebook.n_codes} codes ({params.get('updates', 0)} updates so far)")
