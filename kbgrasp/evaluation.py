@@ -43,6 +43,7 @@ from kbgrasp import baselines
 from kbgrasp.errors import UserError
 from kbgrasp.knife import NOVEL_KNIVES, PRESETS, TRAINING_KNIVES, KnifeDims, knife_label
 from kbgrasp.knife_geometry import build_knife
+from kbgrasp.execution import TrialResult
 from kbgrasp.knowledge_base import KnowledgeBase
 from kbgrasp.replay import ROUND_SIZE, Query, ReplayTrial, execute_grasp, learn_in_memory, replay, select
 from kbgrasp.scene import SceneConfig
@@ -286,8 +287,33 @@ def robust_queries(sizes: Sizes) -> list[Query]:
 # -- running ------------------------------------------------------------------------------------------
 
 
-def _execute(job: tuple) -> ReplayTrial:
-    return execute_grasp(*job)
+ERROR_STAGE = "error"
+
+
+def guarded_execute(job: tuple) -> ReplayTrial:
+    """:func:`execute_grasp` (``job`` is its arguments); an exception inside the simulation
+    becomes a failed trial of stage :data:`ERROR_STAGE` (reported, never a success), so one
+    crashing trial does not end a long evaluation."""
+    try:
+        return execute_grasp(*job)
+    except Exception as exc:  # noqa: BLE001 - any simulator error is this trial's failure
+        query, grasp, code = job[:3]
+        result = TrialResult(False, ERROR_STAGE, f"{type(exc).__name__}: {exc}", {}, {}, 0.0, 0.0, 0.0, None)
+        return ReplayTrial(query, code, np.asarray(grasp, dtype=float), result, None)
+
+
+class GuardedExecutor(Executor):
+    """What :func:`kbgrasp.replay.replay` maps over its jobs (execute_grasp's arguments) runs
+    as :func:`guarded_execute` on ``inner`` (None: in this process)."""
+
+    def __init__(self, inner: Executor | None) -> None:
+        self.inner = inner
+
+    def map(self, fn: Callable, *iterables: Any, timeout: float | None = None, chunksize: int = 1) -> Any:
+        (jobs,) = iterables
+        if self.inner is None:
+            return map(guarded_execute, jobs)
+        return self.inner.map(guarded_execute, jobs, chunksize=chunksize)
 
 
 def run(experiments: Sequence[Experiment], executor: Executor | None, bar: tqdm | None = None) -> None:
@@ -301,7 +327,8 @@ def run(experiments: Sequence[Experiment], executor: Executor | None, bar: tqdm 
 
     def learn_run(e: Experiment) -> list[ReplayTrial]:
         out = []
-        for trial in replay(e.selector, e.queries, learn_in_memory, executor, e.scene_config, perceive=e.perceive):
+        guarded = GuardedExecutor(executor)
+        for trial in replay(e.selector, e.queries, learn_in_memory, guarded, e.scene_config, perceive=e.perceive):
             out.append(trial)
             if bar is not None:
                 bar.update(1)
@@ -322,7 +349,7 @@ def run(experiments: Sequence[Experiment], executor: Executor | None, bar: tqdm 
             jobs.append((q, np.array(e.selector.grasps[code], dtype=float), code, e.scene_config, False))
             owners.append(e)
         e.trials = []
-    results = map(_execute, jobs) if executor is None else executor.map(_execute, jobs, chunksize=2)
+    results = map(guarded_execute, jobs) if executor is None else executor.map(guarded_execute, jobs, chunksize=2)
     for owner, trial in zip(owners, results):
         owner.trials.append(trial)
         if bar is not None:
@@ -432,5 +459,6 @@ def evaluate(kb: KnowledgeBase, sizes: Sizes = Sizes(), seed: int = 0, executor:
     trial_wall = sum(r["wall_time"] for v in rows.values() for r in v)
     result["timing"] = {"wall_s": wall, "trials": total, "trial_wall_sum_s": trial_wall,
                         "workers": getattr(executor, "_max_workers", 1),
-                        "growth_warnings": sum(issubclass(w.category, GrowthCapWarning) for w in caught)}
+                        "growth_warnings": sum(issubclass(w.category, GrowthCapWarning) for w in caught),
+                        "errors": sum(r["failure_stage"] == ERROR_STAGE for v in rows.values() for r in v)}
     return result

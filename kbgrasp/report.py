@@ -94,6 +94,9 @@ def evaluation_tables(result: dict[str, Any]) -> str:
     t = result["timing"]
     out.append(f"{t['trials']} trials in {t['wall_s']:.0f} s on {t['workers']} worker(s) "
                f"(sum of trial times {t['trial_wall_sum_s']:.0f} s).")
+    if t.get("errors"):
+        out.append(f"\n**{t['errors']} trial(s) raised an exception in the simulator**; each counts as a "
+                   "failure of stage `error` (its message is in the failure reasons).")
     return "\n".join(out)
 
 
@@ -184,3 +187,100 @@ def write_evaluation_plots(result: dict[str, Any], out: Path) -> dict[str, Path]
     if result.get("learning_curve", {}).get("orders"):
         plots["learning_curve"] = plot_learning_curve(result, out / "learning_curve.png")
     return plots
+
+
+def still_strip(frames: Sequence[np.ndarray], labels: Sequence[str], path: Path, title: str) -> Path:
+    """Video stills side by side, each labelled, in one PNG."""
+    n = len(frames)
+    cols = min(n, 3)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 2.9 * rows + 0.4), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, frame, label in zip(axes.ravel(), frames, labels):
+        ax.imshow(frame)
+        ax.set_title(label, fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    return _save(fig, path)
+
+
+# -- the demo's report -------------------------------------------------------------------------------
+
+
+def _rel(path: Path, out: Path) -> str:
+    return str(Path(path).resolve().relative_to(out.resolve()))
+
+
+def write_report(out: Path, info: dict[str, Any], media: dict[str, Any]) -> Path:
+    """``out/report.md`` from ``out/replay.json``, ``out/evaluation/evaluation.json`` and the media."""
+    import json
+
+    from kbgrasp.evaluation import OURS, summarize
+
+    img = out / "img"
+    img.mkdir(exist_ok=True)
+    replay_rows = json.loads((out / "replay.json").read_text())["trials"]
+    result = json.loads((out / "evaluation" / "evaluation.json").read_text())
+    replay = summarize(replay_rows)
+    plots = write_evaluation_plots(result, img)
+    plots["replay"] = plot_knife_yaw(replay_rows, img / "replay_knife_yaw.png",
+                                     "kbgrasp replay (with updates): success by knife and yaw")
+    if OURS in result["trials"]:
+        plots["no_updates"] = plot_knife_yaw(result["trials"][OURS], img / "no_updates_knife_yaw.png",
+                                             "Our codebook without updates: success by knife and yaw")
+    steps, kb, cb = info["steps_s"], info["knowledge_base"], result["codebook"]
+    layers = cb["parameters"].get("layers", {})
+    md = [
+        "# kbgrasp demo report", "",
+        f"Made by `kbgrasp demo --out {out} --workers {info['workers']} --seed {info['seed']}` on a machine "
+        f"with {info['cpus']} CPU(s), in {steps['total'] / 60:.1f} min. Every figure below is measured in "
+        "this run; `evaluation/evaluation.json` and `replay.json` hold every trial.", "",
+        "| step | wall time [s] |", "|---|---:|",
+        *[f"| {name} | {seconds:.0f} |" for name, seconds in steps.items()], "",
+        "## Knowledge base and codebook", "",
+        f"`kb.sqlite`: {kb['slots']} slots, {kb['attempts']} executed attempts, {kb['candidates']} candidates"
+        + ("" if info["collect_status"] == 0 else " (**some slots found no grasp**)") + ".",
+        f"The codebook (built from them, paper parameters) has {layers.get('task', '?')} task, "
+        f"{layers.get('dims', '?')} dims, {layers.get('orientation', '?')} orientation and {cb['codes']} grasp "
+        f"neurons: {cb['codes']} codes ({', '.join(f'{k} {v}' for k, v in cb['codes_per_task'].items())}); "
+        "the paper reports 36.", "",
+        "## Replay: the Table IV knives, 36 yaws x 2 tasks, with updates", "",
+        f"`kbgrasp replay` selected a code by eq 13 for each trial, executed it with the collection's tests "
+        f"and stored every success in the codebook: **{replay['successes']}/{replay['trials']} = {pct(replay)}** "
+        "(target >= 95 %).", "",
+        rate_table({"kbgrasp replay, with updates": replay}), "", reasons_table({"replay": replay}), "",
+        f"![success by knife and yaw]({_rel(plots['replay'], out)})", "",
+    ]
+    if "no_updates" in plots:
+        md += [f"![success by knife and yaw, no updates]({_rel(plots['no_updates'], out)})", ""]
+    md += ["## Evaluation (`kbgrasp evaluate`)", "",
+           "All methods run the identical execution and tests on the same trials; rates carry 95 % Wilson "
+           "intervals. docs/evaluation.md describes each experiment.", "",
+           evaluation_tables(result).replace("### ", "#### "), ""]
+    for key, caption in (("comparison", "baselines"), ("generalization", "generalization and robustness"),
+                         ("learning_curve", "learning curve")):
+        if key in plots:
+            md += [f"![{caption}]({_rel(plots[key], out)})", ""]
+    md += ["## Trials in pictures", ""]
+    for item in media["shown"]:
+        row = item["row"]
+        outcome = "success" if row["success"] else f"failure ({row['failure_stage']}: {row['failure_reason']})"
+        check = "" if item["same_outcome"] else " **(the re-execution's outcome differs from the replay's)**"
+        md += [f"**{item['trial_id']}**: {outcome}; re-executed from its replay row for the pictures{check}. "
+               f"Video: [{_rel(item['mp4'], out)}]({_rel(item['mp4'], out)}).", "",
+               f"![stills]({_rel(item['stills'], out)})", ""]
+    shot = media["screenshot"]
+    if shot["png"] is not None:
+        md += [f"The Rerun viewer's own headless screenshot of `replay.rrd`, trial `{shot['trial_id']}` at "
+               f"t = {shot['at']:.2f} s (half way through the lift):", "",
+               f"![Rerun viewer]({_rel(shot['png'], out)})", ""]
+    else:
+        md += [f"No Rerun screenshot: {shot['note']}.", ""]
+    md += ["## Files", "",
+           "- `kb.sqlite`: the knowledge base (candidates, every attempt, the codebooks);",
+           "- `replay.rrd`: every replay trial (`rerun replay.rrd`; one timeline per trial), `replay.json`;",
+           "- `evaluation/evaluation.json` (every trial and summary), `evaluation/evaluation.md` (the tables);",
+           "- `img/`: the plots and stills; `video/`: the MP4s.", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(md))
+    return path

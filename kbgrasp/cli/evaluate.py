@@ -123,7 +123,9 @@ def run(args: argparse.Namespace) -> int:
     check_output(args.out, "--out", directory=True)
     check_output(args.json, "--json")
     with KnowledgeBase.open(args.db, readonly=True) as kb:
-        kb.load_built_codebook(args.codebook)  # refuse before any work
+        if kb.count("candidates") == 0:  # refuse before any work
+            raise UserError(f"{args.db} holds no grasp candidates; run kbgrasp collect first")
+        kb.load_built_codebook(args.codebook)
         executor = spawn_executor(args.workers) if args.workers > 1 else None
         try:
             result = evaluate(kb, sizes, args.seed, executor, args.codebook)
