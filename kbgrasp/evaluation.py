@@ -41,9 +41,9 @@ from tqdm import tqdm
 
 from kbgrasp import baselines
 from kbgrasp.errors import UserError
+from kbgrasp.execution import TrialResult
 from kbgrasp.knife import NOVEL_KNIVES, PRESETS, TRAINING_KNIVES, KnifeDims, knife_label
 from kbgrasp.knife_geometry import build_knife
-from kbgrasp.execution import TrialResult
 from kbgrasp.knowledge_base import KnowledgeBase
 from kbgrasp.replay import ROUND_SIZE, Query, ReplayTrial, execute_grasp, learn_in_memory, replay, select
 from kbgrasp.scene import SceneConfig
@@ -244,7 +244,13 @@ def plan(codebook: Codebook, table: Any, sizes: Sizes, seed: int) -> list[Experi
     """Every experiment of an evaluation, its trials not yet run."""
     queries = comparison_queries(sizes)
     per_task = baselines.codes_per_task(codebook)
-    fresh = lambda: Codebook.from_bytes(codebook.to_bytes())  # noqa: E731 - an in-memory copy per run
+
+    def fresh() -> Codebook:  # an in-memory copy per run
+        return Codebook.from_bytes(codebook.to_bytes())
+
+    def solver(**settings: Any) -> SceneConfig:  # its knife and yaw are replaced by the query's
+        return SceneConfig(sizes.knives[0], **settings)
+
     ours = fresh()
     experiments = [
         Experiment(NEAREST, "comparison", queries, baselines.nearest_candidate(table)),
@@ -265,7 +271,6 @@ def plan(codebook: Codebook, table: Any, sizes: Sizes, seed: int) -> list[Experi
     robust = robust_queries(sizes)
     experiments.append(Experiment("perception noise", "robustness", robust, ours,
                                   perceive=NoisyPerception(seed, sizes.dims_noise_cm, sizes.yaw_noise_deg)))
-    solver = lambda **kw: SceneConfig(sizes.knives[0], **kw)  # noqa: E731 - knife and yaw come from the query
     for f in sizes.frictions:
         experiments.append(Experiment(f"friction x{f:g}", "robustness", robust, ours,
                                       scene_config=solver(friction_scale=f)))

@@ -13,10 +13,10 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402 - the backend must be chosen first
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from kbgrasp.evaluation import METHODS, rate_of  # noqa: E402
+from kbgrasp.evaluation import METHODS, rate_of
 
 GROUP_TITLES = {"comparison": "Baselines on the same trials", "generalization": "Generalization",
                 "robustness": "Robustness", "learning curve": "Learning-curve runs (with updates)"}
@@ -58,6 +58,17 @@ def knife_table(summaries: dict[str, dict[str, Any]]) -> str:
         cells = [f"{s['by_knife'][k]['successes']}/{s['by_knife'][k]['trials']}" if k in s["by_knife"] else "-"
                  for k in knives]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def failed_trials_table(rows: Sequence[dict[str, Any]]) -> str:
+    """Markdown: every failed trial with its stage and reason."""
+    failed = [r for r in rows if not r["success"]]
+    if not failed:
+        return "No trial failed."
+    lines = ["| knife | yaw [deg] | task | code | stage | reason |", "|---|---:|---|---:|---|---|"]
+    lines += [f"| {r['name']} | {r['yaw_deg']:g} | {r['task']} | {r['code']} | {r['failure_stage']} | "
+              f"{r['failure_reason']} |" for r in failed]
     return "\n".join(lines)
 
 
@@ -111,21 +122,24 @@ def _save(fig: plt.Figure, path: Path) -> Path:
 
 
 def plot_rates(summaries: dict[str, dict[str, Any]], path: Path, title: str) -> Path:
-    """Horizontal bars of success rates with their Wilson intervals."""
+    """Success rates as points with their Wilson intervals, one row per summary."""
     names = list(summaries)
     rates = np.array([100 * (summaries[n]["rate"] or 0) for n in names])
-    low = rates - np.array([100 * summaries[n]["low"] for n in names])
-    high = np.array([100 * summaries[n]["high"] for n in names]) - rates
-    fig, ax = plt.subplots(figsize=(7, 0.45 * len(names) + 1.2))
+    low = np.array([100 * summaries[n]["low"] for n in names])
+    high = np.array([100 * summaries[n]["high"] for n in names])
+    fig, ax = plt.subplots(figsize=(7.5, 0.42 * len(names) + 1.3))
     y = np.arange(len(names))[::-1]
-    ax.barh(y, rates, xerr=[low, high], color="#4c72b0", capsize=3)
+    ax.errorbar(rates, y, xerr=[rates - low, high - rates], fmt="o", color="#4c72b0", capsize=4)
+    left = max(0.0, 5 * np.floor((low.min() - 3) / 5))
     for yi, n, r in zip(y, names, rates):
-        ax.text(1, yi, f"{summaries[n]['successes']}/{summaries[n]['trials']}", va="center", color="white",
-                fontsize=8)
+        ax.annotate(f"{summaries[n]['successes']}/{summaries[n]['trials']}", (r, yi), xytext=(0, 6),
+                    textcoords="offset points", ha="center", fontsize=7)
     ax.set_yticks(y, names)
-    ax.set_xlim(0, 100)
+    ax.set_ylim(-0.7, len(names) - 0.3)
+    ax.set_xlim(left, 100.8)
+    ax.grid(axis="x", alpha=0.3)
     ax.set_xlabel("success [%] (bars: 95 % Wilson interval)")
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     return _save(fig, path)
 
 
@@ -183,7 +197,7 @@ def write_evaluation_plots(result: dict[str, Any], out: Path) -> dict[str, Path]
              **{f"rob.: {k}": v for k, v in groups.get("robustness", {}).items()}}
     if moved:
         plots["generalization"] = plot_rates(moved, out / "generalization_robustness.png",
-                                             "Our codebook (no updates): generalization and robustness")
+                                             "Our codebook, no updates: generalization, robustness")
     if result.get("learning_curve", {}).get("orders"):
         plots["learning_curve"] = plot_learning_curve(result, out / "learning_curve.png")
     return plots
@@ -232,30 +246,33 @@ def write_report(out: Path, info: dict[str, Any], media: dict[str, Any]) -> Path
     layers = cb["parameters"].get("layers", {})
     md = [
         "# kbgrasp demo report", "",
-        f"Made by `kbgrasp demo --out {out} --workers {info['workers']} --seed {info['seed']}` on a machine "
+        (f"Made by `kbgrasp demo --out {out} --workers {info['workers']} --seed {info['seed']}` on a machine "
         f"with {info['cpus']} CPU(s), in {steps['total'] / 60:.1f} min. Every figure below is measured in "
-        "this run; `evaluation/evaluation.json` and `replay.json` hold every trial.", "",
+        "this run; `evaluation/evaluation.json` and `replay.json` hold every trial."), "",
         "| step | wall time [s] |", "|---|---:|",
         *[f"| {name} | {seconds:.0f} |" for name, seconds in steps.items()], "",
         "## Knowledge base and codebook", "",
         f"`kb.sqlite`: {kb['slots']} slots, {kb['attempts']} executed attempts, {kb['candidates']} candidates"
         + ("" if info["collect_status"] == 0 else " (**some slots found no grasp**)") + ".",
-        f"The codebook (built from them, paper parameters) has {layers.get('task', '?')} task, "
+        (f"The codebook (built from them, paper parameters) has {layers.get('task', '?')} task, "
         f"{layers.get('dims', '?')} dims, {layers.get('orientation', '?')} orientation and {cb['codes']} grasp "
         f"neurons: {cb['codes']} codes ({', '.join(f'{k} {v}' for k, v in cb['codes_per_task'].items())}); "
-        "the paper reports 36.", "",
+        "the paper reports 36."), "",
         "## Replay: the Table IV knives, 36 yaws x 2 tasks, with updates", "",
-        f"`kbgrasp replay` selected a code by eq 13 for each trial, executed it with the collection's tests "
+        (f"`kbgrasp replay` selected a code by eq 13 for each trial, executed it with the collection's tests "
         f"and stored every success in the codebook: **{replay['successes']}/{replay['trials']} = {pct(replay)}** "
-        "(target >= 95 %).", "",
-        rate_table({"kbgrasp replay, with updates": replay}), "", reasons_table({"replay": replay}), "",
+        "(target >= 95 %)."), "",
+        rate_table({"kbgrasp replay, with updates": replay,
+                    **({"same trials, no updates (evaluate)": result["groups"]["comparison"][OURS]}
+                       if OURS in result["groups"].get("comparison", {}) else {})}), "",
+        failed_trials_table(replay_rows), "",
         f"![success by knife and yaw]({_rel(plots['replay'], out)})", "",
     ]
     if "no_updates" in plots:
         md += [f"![success by knife and yaw, no updates]({_rel(plots['no_updates'], out)})", ""]
     md += ["## Evaluation (`kbgrasp evaluate`)", "",
-           "All methods run the identical execution and tests on the same trials; rates carry 95 % Wilson "
-           "intervals. docs/evaluation.md describes each experiment.", "",
+           ("All methods run the identical execution and tests on the same trials; rates carry 95 % Wilson "
+           "intervals. docs/evaluation.md describes each experiment."), "",
            evaluation_tables(result).replace("### ", "#### "), ""]
     for key, caption in (("comparison", "baselines"), ("generalization", "generalization and robustness"),
                          ("learning_curve", "learning curve")):
@@ -266,13 +283,13 @@ def write_report(out: Path, info: dict[str, Any], media: dict[str, Any]) -> Path
         row = item["row"]
         outcome = "success" if row["success"] else f"failure ({row['failure_stage']}: {row['failure_reason']})"
         check = "" if item["same_outcome"] else " **(the re-execution's outcome differs from the replay's)**"
-        md += [f"**{item['trial_id']}**: {outcome}; re-executed from its replay row for the pictures{check}. "
-               f"Video: [{_rel(item['mp4'], out)}]({_rel(item['mp4'], out)}).", "",
+        md += [(f"**{item['trial_id']}**: {outcome}; re-executed from its replay row for the pictures{check}. "
+               f"Video: [{_rel(item['mp4'], out)}]({_rel(item['mp4'], out)})."), "",
                f"![stills]({_rel(item['stills'], out)})", ""]
     shot = media["screenshot"]
     if shot["png"] is not None:
-        md += [f"The Rerun viewer's own headless screenshot of `replay.rrd`, trial `{shot['trial_id']}` at "
-               f"t = {shot['at']:.2f} s (half way through the lift):", "",
+        md += [(f"The Rerun viewer's own headless screenshot of `replay.rrd`, trial `{shot['trial_id']}` at "
+               f"t = {shot['at']:.2f} s (half way through the lift):"), "",
                f"![Rerun viewer]({_rel(shot['png'], out)})", ""]
     else:
         md += [f"No Rerun screenshot: {shot['note']}.", ""]

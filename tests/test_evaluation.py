@@ -197,7 +197,7 @@ def test_evaluate_runs_every_part_and_leaves_the_knowledge_base_unchanged(tiny_k
         for s in group.values():
             assert s["trials"] >= 1 and s["low"] <= (s["rate"] or 0) <= s["high"]
     for name, rows in result["trials"].items():
-        s = [v for g in groups.values() for k, v in g.items() if k == name][0]
+        s = next(v for g in groups.values() for k, v in g.items() if k == name)
         assert s["successes"] == sum(r["success"] for r in rows) and s["trials"] == len(rows)
     # our codebook without updates executes the code eq 13 picks on the built codebook
     for row in result["trials"][evaluation.OURS]:
@@ -215,7 +215,7 @@ def test_evaluate_bad_knowledge_base_is_one_line(tmp_path, capsys, setup, expect
     if setup != "missing":
         KnowledgeBase.open(db, create=True).close()
     if setup == "unbuilt":
-        from kbgrasp.collection import collect_slot, Slot
+        from kbgrasp.collection import Slot, collect_slot
 
         with KnowledgeBase.open(db) as kb:
             kb.record_slot(collect_slot(Slot(PRESETS["train-3"], 0.0, Task.DELIVERY), 0), 3)

@@ -56,7 +56,7 @@ def _bad(argv, directory, capsys, expect):
     capsys.readouterr()
     before = _state(directory)
     assert _run(argv) == 2
-    out, err = capsys.readouterr()
+    _out, err = capsys.readouterr()
     assert err.count("\n") == 1 and "Traceback" not in err, err
     assert expect in err, err
     assert _state(directory) == before  # nothing created, nothing changed
@@ -123,8 +123,8 @@ def test_two_concurrent_replays_lose_no_update(kbs, tmp_path):
     yaws = "0,10,80,90,180,190,270,280"
     procs = {name: _spawn(["replay", "--db", str(db), "--knife", knife, "--yaws", yaws, "--workers", "1",
                            "--json", str(tmp_path / f"{name}.json")]) for name, knife in runs.items()}
-    for name, proc in procs.items():
-        out, err = proc.communicate(timeout=240)
+    for proc in procs.values():
+        _out, err = proc.communicate(timeout=240)
         assert proc.returncode == 0, err
     rows = {name: json.loads((tmp_path / f"{name}.json").read_text())["trials"] for name in runs}
     successes = [r for name in runs for r in rows[name] if r["success"]]

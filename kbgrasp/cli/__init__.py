@@ -18,7 +18,7 @@ from kbgrasp import __version__
 from kbgrasp.errors import UserError
 
 # Subcommand modules under kbgrasp.cli, in the order ``--help`` lists them.
-SUBCOMMANDS: tuple[str, ...] = ("smoke", "collect", "export", "build", "replay", "evaluate", "knife",
+SUBCOMMANDS: tuple[str, ...] = ("smoke", "collect", "export", "build", "replay", "evaluate", "demo", "knife",
                                  "reproduce")
 
 
