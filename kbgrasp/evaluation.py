@@ -105,13 +105,13 @@ class Sizes:
     sweep_knives: int = 10  # random knives inside the training box, and as many outside it
     sweep_yaws: int = 4  # random yaws per sweep knife
     margin: float = 0.15  # how far beyond the training box the outside knives may go (fraction)
-    robust_stride: int = 2  # robustness runs every robust_stride-th yaw of the comparison
+    robust_stride: int = 1  # robustness runs every robust_stride-th yaw of the comparison
     dims_noise_cm: float = 0.5
     yaw_noise_deg: float = 5.0
     frictions: tuple[float, ...] = (0.8, 1.2)
     timestep: float = 0.001  # [s], half the default
     curve_block: int = 24  # trials per learning-curve block
-    curve_orders: int = 1  # seeded random orders of the learning curve
+    curve_orders: int = 3  # seeded random orders of the learning curve
 
     def __post_init__(self) -> None:
         for name in ("sweep_knives", "sweep_yaws", "curve_orders"):
@@ -414,6 +414,21 @@ def learning_curve(with_updates: Sequence[dict[str, Any]], without: dict[tuple, 
     return out
 
 
+def _pooled_rate(parts: Sequence[dict[str, Any] | None]) -> dict[str, Any] | None:
+    if any(p is None for p in parts):
+        return None
+    return Rate(sum(p["successes"] for p in parts), sum(p["trials"] for p in parts)).as_dict()  # type: ignore[index]
+
+
+def pool_orders(curves: Sequence[Sequence[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Block ``b`` of every order together: successes and trials summed, the updates before it averaged."""
+    return [{"first_trial": blocks[0]["first_trial"], "trials": sum(b["trials"] for b in blocks),
+             "orders": len(blocks), "updates_before": float(np.mean([b["updates_before"] for b in blocks])),
+             "with_updates": _pooled_rate([b["with_updates"] for b in blocks]),
+             "without_updates": _pooled_rate([b["without_updates"] for b in blocks])}
+            for blocks in zip(*curves)]
+
+
 def _key(row: dict[str, Any]) -> tuple:
     return (tuple(row["knife"]), row["yaw_deg"], row["task"])
 
@@ -454,11 +469,11 @@ def evaluate(kb: KnowledgeBase, sizes: Sizes = Sizes(), seed: int = 0, executor:
         result["groups"]["generalization"] = {"on-grid yaws (ours, no updates)": summarize(rows[OURS]),
                                               **result["groups"].get("generalization", {})}
         without = {_key(r): r for r in rows[OURS]}
-        result["learning_curve"] = {
-            "block": sizes.curve_block,
-            "orders": [{"name": e.name, "blocks": learning_curve(rows[e.name], without, sizes.curve_block),
-                        "updates": sum(r["success"] for r in rows[e.name])}
-                       for e in experiments if e.group == "learning curve"]}
+        orders = [{"name": e.name, "blocks": learning_curve(rows[e.name], without, sizes.curve_block),
+                   "updates": sum(r["success"] for r in rows[e.name])}
+                  for e in experiments if e.group == "learning curve"]
+        result["learning_curve"] = {"block": sizes.curve_block, "orders": orders,
+                                    "pooled": pool_orders([o["blocks"] for o in orders])}
     result["sweep_knives"] = {name: sorted({tuple(q.knife.as_cm) for q in by_name[name].queries})
                               for name in ("random dims inside", "random dims outside") if name in by_name}
     trial_wall = sum(r["wall_time"] for v in rows.values() for r in v)

@@ -73,12 +73,18 @@ def failed_trials_table(rows: Sequence[dict[str, Any]]) -> str:
 
 
 def curve_table(result: dict[str, Any]) -> str:
-    lines = ["| order | trials | updates before | with updates | same trials, no updates |", "|---|---|---:|---|---|"]
-    for order in result.get("learning_curve", {}).get("orders", []):
-        for b in order["blocks"]:
-            without = pct(b["without_updates"]) if b["without_updates"] else "-"
-            lines.append(f"| {order['name']} | {b['first_trial'] + 1}-{b['first_trial'] + b['trials']} | "
-                         f"{b['updates_before']} | {pct(b['with_updates'])} | {without} |")
+    """Markdown: the pooled learning curve, block by block."""
+    curve = result["learning_curve"]
+    n = len(curve["orders"])
+    lines = [f"| trials (of each order) | updates before (mean of {n}) | with updates | same trials, no updates |",
+             "|---|---:|---|---|"]
+    for b in curve["pooled"]:
+        without = pct(b["without_updates"]) if b["without_updates"] else "-"
+        last = b["first_trial"] + b["trials"] // b["orders"]
+        lines.append(f"| {b['first_trial'] + 1}-{last} | {b['updates_before']:.0f} | "
+                     f"{b['with_updates']['successes']}/{b['with_updates']['trials']} = {pct(b['with_updates'])} | "
+                     + (f"{b['without_updates']['successes']}/{b['without_updates']['trials']} = " if without != "-"
+                        else "") + f"{without} |")
     return "\n".join(lines)
 
 
@@ -94,8 +100,11 @@ def evaluation_tables(result: dict[str, Any]) -> str:
             out += ["Per knife:", "", knife_table(groups[group]), "", "Failure reasons:", "",
                     reasons_table(groups[group]), ""]
     if result.get("learning_curve", {}).get("orders"):
-        out += ["### Learning curve", "", f"Blocks of {result['learning_curve']['block']} trials in replay order.",
-                "", curve_table(result), ""]
+        curve = result["learning_curve"]
+        out += ["### Learning curve", "",
+                (f"The comparison's trials in {len(curve['orders'])} seeded random order(s), with updates; blocks of "
+                f"{curve['block']} trials in replay order, pooled over the orders, beside the same trials "
+                "without updates."), "", curve_table(result), ""]
     sweep = result.get("sweep_knives", {})
     if sweep:
         out += ["### Random knives of the sweep [cm]", ""]
@@ -167,22 +176,31 @@ def plot_knife_yaw(rows: Sequence[dict[str, Any]], path: Path, title: str) -> Pa
 
 
 def plot_learning_curve(result: dict[str, Any], path: Path) -> Path:
-    """Block success with updates vs the updates made before the block, beside no updates."""
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    for order in result["learning_curve"]["orders"]:
-        blocks = order["blocks"]
-        x = [b["updates_before"] for b in blocks]
-        for key, style, label in (("with_updates", "o-", "with updates"), ("without_updates", "s--", "no updates")):
-            if any(b[key] is None for b in blocks):
-                continue
-            r = np.array([100 * b[key]["rate"] for b in blocks])
-            err = [r - [100 * b[key]["low"] for b in blocks], [100 * b[key]["high"] for b in blocks] - r]
-            ax.errorbar(x, r, yerr=err, fmt=style, capsize=3, label=f"{order['name']}, {label}")
-    ax.set_xlabel("codebook updates before the block")
-    ax.set_ylabel(f"block success [%] ({result['learning_curve']['block']} trials)")
-    ax.set_ylim(0, 105)
+    """Block success with updates vs the updates made before the block (pooled over the orders,
+    each order faint), beside the same trials without updates."""
+    curve = result["learning_curve"]
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    for order in curve["orders"]:
+        x = [b["updates_before"] for b in order["blocks"]]
+        ax.plot(x, [100 * b["with_updates"]["rate"] for b in order["blocks"]], "-", color="#4c72b0", alpha=0.25,
+                lw=1)
+    pooled = curve["pooled"]
+    x = np.array([b["updates_before"] for b in pooled])
+    for key, style, color, label, dx in (("with_updates", "o-", "#4c72b0", "with updates", -1.0),
+                                          ("without_updates", "s--", "#dd8452", "same trials, no updates", 1.0)):
+        if any(b[key] is None for b in pooled):
+            continue
+        r = np.array([100 * b[key]["rate"] for b in pooled])
+        err = [r - [100 * b[key]["low"] for b in pooled], [100 * b[key]["high"] for b in pooled] - r]
+        ax.errorbar(x + dx, r, yerr=err, fmt=style, color=color, capsize=3, label=f"{label} (pooled)")
+    low = min(100 * b[k]["low"] for b in pooled for k in ("with_updates", "without_updates") if b[k])
+    ax.set_ylim(max(0.0, 5 * np.floor((low - 3) / 5)), 101)
+    ax.set_xlabel(f"codebook updates before the block (mean over {len(curve['orders'])} order(s))")
+    ax.set_ylabel("block success [%]")
+    ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
-    ax.set_title("Learning curve on the novel knives (bars: 95 % Wilson interval)")
+    ax.set_title(f"Learning curve on the novel knives: blocks of {curve['block']} trials; faint: each order; "
+                 "bars: 95 % Wilson", fontsize=9)
     return _save(fig, path)
 
 
@@ -288,14 +306,17 @@ def write_report(out: Path, info: dict[str, Any], media: dict[str, Any]) -> Path
                f"![stills]({_rel(item['stills'], out)})", ""]
     shot = media["screenshot"]
     if shot["png"] is not None:
-        md += [(f"The Rerun viewer's own headless screenshot of `replay.rrd`, trial `{shot['trial_id']}` at "
-               f"t = {shot['at']:.2f} s (half way through the lift):"), "",
+        md += [(f"The Rerun viewer's own headless screenshot of trial `{shot['trial_id']}` at t = {shot['at']:.2f} s "
+                "(half way through the lift), from `showcase.rrd`: the pictured trials, re-executed, under the "
+                "same ids as in `replay.rrd`, whose ~120 MB the software-rendered viewer would take long to load:"),
+               "",
                f"![Rerun viewer]({_rel(shot['png'], out)})", ""]
     else:
         md += [f"No Rerun screenshot: {shot['note']}.", ""]
     md += ["## Files", "",
            "- `kb.sqlite`: the knowledge base (candidates, every attempt, the codebooks);",
            "- `replay.rrd`: every replay trial (`rerun replay.rrd`; one timeline per trial), `replay.json`;",
+           "- `showcase.rrd`: the trials pictured here;",
            "- `evaluation/evaluation.json` (every trial and summary), `evaluation/evaluation.md` (the tables);",
            "- `img/`: the plots and stills; `video/`: the MP4s.", ""]
     path = out / "report.md"

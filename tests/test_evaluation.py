@@ -164,6 +164,10 @@ def test_learning_curve_counts_updates_of_finished_rounds_only():
     assert [b["updates_before"] for b in curve] == [0, 6]
     assert curve[0]["with_updates"]["successes"] == 7 and curve[0]["without_updates"]["successes"] == 10
     assert curve[1]["cumulative_with_updates"]["trials"] == 20
+    other = evaluation.learning_curve([{**r, "success": True} for r in rows], without, block=10)
+    pooled = evaluation.pool_orders([curve, other])
+    assert [b["updates_before"] for b in pooled] == [0.0, (6 + 8) / 2]
+    assert pooled[0]["with_updates"]["successes"] == 17 and pooled[0]["with_updates"]["trials"] == 20
 
 
 # -- a tiny kbgrasp evaluate on a tiny knowledge base ---------------------------------------------

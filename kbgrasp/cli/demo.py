@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     steps["evaluate"] = time.perf_counter() - t
 
     t = _step("report: plots, stills, videos, Rerun screenshot")
-    media = make_media(json.loads(replay_json.read_text())["trials"], out, rrd)
+    media = make_media(json.loads(replay_json.read_text())["trials"], out)
     steps["media"] = time.perf_counter() - t
     steps["total"] = time.perf_counter() - started
 
@@ -148,7 +148,7 @@ def stage_ends(stages: list[str]) -> list[int]:
     return [i for i in range(len(stages)) if i + 1 == len(stages) or stages[i + 1] != stages[i]]
 
 
-def make_media(rows: list[dict[str, Any]], out: Path, rrd: Path) -> dict[str, Any]:
+def make_media(rows: list[dict[str, Any]], out: Path) -> dict[str, Any]:
     """Stills (PNG strips), MP4s and a Rerun viewer screenshot of the showcase trials, into
     ``out/img`` and ``out/video``; what was made, for the report."""
     from kbgrasp.cli.replay import trial_id
@@ -173,14 +173,55 @@ def make_media(rows: list[dict[str, Any]], out: Path, rrd: Path) -> dict[str, An
         shown.append({"row": row, "trial_id": tid, "stills": strip, "mp4": mp4,
                       "same_outcome": trial.result.success == row["success"]
                       and (row["success"] or trial.result.reason == row["failure_reason"]),
-                      "log": trial.log})
-    return {"shown": shown, "screenshot": rerun_screenshot(rrd, shown, img / "rerun_viewer.png")}
+                      "log": trial.log, "trial": trial})
+    showcase = record_showcase(shown, out / "showcase.rrd")
+    return {"shown": shown, "showcase_rrd": showcase,
+            "screenshot": rerun_screenshot(showcase, shown, img / "rerun_viewer.png")}
 
 
-def rerun_screenshot(rrd: Path, shown: list[dict[str, Any]], png: Path) -> dict[str, Any]:
+def record_showcase(shown: list[dict[str, Any]], path: Path) -> Path | None:
+    """The pictured trials again in a small .rrd of their own (the same trial ids as in
+    replay.rrd): the viewer opens it in seconds, where the full replay.rrd is ~120 MB."""
+    from kbgrasp import recording
+    from kbgrasp.knife import knife_label
+    from kbgrasp.scene import SceneConfig, build_scene
+
+    if not shown:
+        return None
+    path.unlink(missing_ok=True)
+    with recording.RrdWriter(path) as writer:
+        for item in shown:
+            trial = item["trial"]
+            q = trial.query
+            info = {"knife": knife_label(q.knife), "dims_cm": q.knife.as_cm, "yaw_deg": q.yaw_deg,
+                    "task": q.task.value, "code": trial.code, "executed G": trial.grasp}
+            writer.log_trial(item["trial_id"], build_scene(SceneConfig(q.knife, q.yaw_deg)), trial.log,
+                             trial.result, info)
+    return path
+
+
+def free_port() -> int:
+    """A TCP port nobody listens on now (another viewer may hold the default one)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def vulkan_missing() -> bool:
+    import ctypes.util
+
+    return ctypes.util.find_library("vulkan") is None
+
+
+def rerun_screenshot(rrd: Path | None, shown: list[dict[str, Any]], png: Path) -> dict[str, Any]:
     """The Rerun viewer's own headless screenshot of the first showcase trial half way through
     its lift; a note instead when the viewer cannot run (no Vulkan, ...)."""
-    if not shown or not rrd.exists():
+    if vulkan_missing():
+        return {"png": None, "note": "the Rerun viewer needs Vulkan, and no Vulkan loader was found here; "
+                                     "install Mesa's software Vulkan: apt-get install mesa-vulkan-drivers libvulkan1"}
+    if not shown or rrd is None or not rrd.exists():
         return {"png": None, "note": "no recorded trial to show"}
     first = shown[0]
     log = first["log"]
@@ -192,15 +233,16 @@ def rerun_screenshot(rrd: Path, shown: list[dict[str, Any]], png: Path) -> dict[
         from kbgrasp.scene import SceneConfig, build_scene
 
         query = SceneConfig(_knife(first["row"]), float(first["row"]["yaw_deg"]))
-        with HeadlessViewer(rrd, timeout=120.0) as viewer:
+        with HeadlessViewer(rrd, port=free_port(), timeout=120.0) as viewer:
             viewer.show(first["trial_id"], at)
             viewer.body_poses(first["trial_id"], build_scene(query).model)  # waits until the trial is loaded
             viewer.screenshot(png)
     except Exception as exc:  # noqa: BLE001 - any viewer failure becomes a note in the report
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"note: no Rerun screenshot ({type(exc).__name__}: {reason[:200]}); the report says so")
-        return {"png": None, "note": f"the Rerun viewer could not run here ({type(exc).__name__}: {reason[:200]}); "
-                                     "it needs software Vulkan: apt-get install mesa-vulkan-drivers libvulkan1"}
+        return {"png": None, "note": f"the headless Rerun viewer failed here ({type(exc).__name__}: {reason[:200]}); "
+                                     "it needs Vulkan (Mesa's software Vulkan will do: apt-get install "
+                                     "mesa-vulkan-drivers libvulkan1)"}
     return {"png": png, "trial_id": first["trial_id"], "at": at, "note": None}
 
 
