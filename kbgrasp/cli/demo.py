@@ -28,7 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "recorded to DIR/replay.rrd and DIR/replay.json; (4) kbgrasp evaluate: baselines, "
             "generalization, robustness and the learning curve into DIR/evaluation/; (5) DIR/report.md "
             "with the tables, PNG plots, video stills, MP4s of two trials and a Rerun viewer screenshot "
-            "(skipped with a note when the viewer cannot start, e.g. without Vulkan). About 15 minutes "
+            "(skipped with a note when the viewer cannot start, e.g. without Vulkan). About 8 minutes "
             "on 2 cores from an empty DIR. Headless."
         ),
     )

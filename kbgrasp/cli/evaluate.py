@@ -68,8 +68,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "yaws and random knives inside and beyond the training dims; (3) robustness: noise on the "
             "perceived dims and yaw, friction x0.8 and x1.2, half the timestep; (4) a learning curve. "
             "Each success rate comes with its 95 % Wilson interval. Writes DIR/evaluation.json (every "
-            "trial and summary) and DIR/evaluation.md (the tables). The defaults run about 2 400 trials: "
-            "about 7 minutes on 2 cores; the options below scale each part."
+            "trial and summary) and DIR/evaluation.md (the tables). The defaults run 3 184 trials, "
+            "5.3 minutes on 2 cores (docs/evaluation.md); the options below scale each part."
         ),
     )
     add_db(parser, DEFAULT_DB)
