@@ -4,6 +4,7 @@ curve's bookkeeping, and a tiny ``kbgrasp evaluate`` that leaves the knowledge b
 import hashlib
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -182,14 +183,21 @@ def tiny_kb(tmp_path_factory):
     return db
 
 
-def test_evaluate_runs_every_part_and_leaves_the_knowledge_base_unchanged(tiny_kb, tmp_path, capsys):
+@pytest.fixture(scope="module")
+def tiny_evaluation(tiny_kb, tmp_path_factory):
+    """A tiny kbgrasp evaluate: (out dir, the KB's sha256 before, the built codebook)."""
     digest = hashlib.sha256(tiny_kb.read_bytes()).hexdigest()
     with KnowledgeBase.open(tiny_kb, readonly=True) as kb:
         codebook, _ = kb.load_codebook("som")
-    out = tmp_path / "ev"
+    out = tmp_path_factory.mktemp("demo") / "evaluation"
     argv = ["evaluate", "--db", str(tiny_kb), "--out", str(out), "--workers", "1", "--knife", "train-3",
             "--yaws", "0", "--sweep-knives", "1", "--sweep-yaws", "1", "--curve-block", "1"]
     assert _run(argv) == 0
+    return out, digest, codebook
+
+
+def test_evaluate_runs_every_part_and_leaves_the_knowledge_base_unchanged(tiny_kb, tiny_evaluation):
+    out, digest, codebook = tiny_evaluation
     assert hashlib.sha256(tiny_kb.read_bytes()).hexdigest() == digest
     result = json.loads((out / "evaluation.json").read_text())
     assert (out / "evaluation.md").read_text().startswith("# Evaluation")
@@ -237,3 +245,32 @@ def _files(directory: Path) -> dict[str, bytes]:
     assert files.pop("kb.sqlite-wal", b"") == b""
     files.pop("kb.sqlite-shm", None)
     return files
+
+
+def test_demo_report_from_a_tiny_replay_and_evaluation(tiny_kb, tiny_evaluation, monkeypatch):
+    """The demo's last step: stills, MP4s and report.md from a replay JSON and an evaluation
+    (the Rerun viewer replaced by its no-viewer note, which is what the report must survive)."""
+    from kbgrasp.cli import demo
+    from kbgrasp.report import write_report
+
+    out = tiny_evaluation[0].parent
+    assert _run(["replay", "--db", str(tiny_kb), "--knife", "train-3", "--yaws", "0", "--no-update",
+                 "--workers", "1", "--json", str(out / "replay.json")]) == 0
+    rows = json.loads((out / "replay.json").read_text())["trials"]
+    monkeypatch.setattr(demo, "rerun_screenshot", lambda rrd, shown, png: {"png": None, "note": "no viewer here"})
+    from kbgrasp import video
+
+    render = video.render_trial
+    monkeypatch.setattr(video, "render_trial", lambda scene, log, path: render(scene, log, path, fps=2))  # fast
+    media = demo.make_media(rows, out)
+    assert [m["row"]["task"] for m in media["shown"]][:1] == ["tool-use"] or not any(r["success"] for r in rows)
+    assert all(m["same_outcome"] for m in media["shown"])  # a replay row re-executes to the same outcome
+    info = {"seed": 0, "workers": 1, "cpus": 1, "collect_status": 0, "steps_s": {"total": 1.0},
+            "knowledge_base": {"slots": 4, "attempts": 4, "candidates": 4}}
+    report = write_report(out, info, media).read_text()
+    for heading in ("## Replay", "## Evaluation", "#### Baselines on the same trials", "#### Robustness",
+                    "#### Learning curve", "## Trials in pictures"):
+        assert heading in report
+    assert "No Rerun screenshot: no viewer here." in report
+    for target in re.findall(r"\]\(([^)]+)\)", report):  # every linked image and video exists
+        assert (out / target).is_file() and (out / target).stat().st_size > 0, target

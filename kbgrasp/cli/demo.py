@@ -82,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
     t = _step("collect: the 432 candidates (finished slots are kept)")
     collect_status = _subcommand(["collect", "--db", str(db), "--seed", str(args.seed), *common])
     steps["collect"] = time.perf_counter() - t
+    if collect_status == 130:  # Ctrl-C: collect kept its finished slots; a rerun resumes
+        return 130
 
     t = _step("build: the codebook")
     _subcommand(["build", "--db", str(db)])
