@@ -268,10 +268,11 @@ class Simulation:
         """Normal force [N] the cutting board puts on the knife, and the knife parts it touches."""
         total, parts = 0.0, set()
         for i in self._contacts_with(self._board_mask):
-            part, other, force, _ = self._contact(i)
-            if other == BOARD_GEOM:
-                total += force
-                parts.add(part)
+            if not self._knife_geom_mask[self.data.contact.geom[i]].any():
+                continue  # the board against the hand: hand_touches_board's business
+            part, _, force, _ = self._contact(i)
+            total += force
+            parts.add(part)
         return total, parts
 
     def board_force_total(self) -> float:

@@ -43,3 +43,22 @@ def test_a_grasp_in_the_air_fails_at_close():
     result = execute(scene, high, protocols.smoke)
     assert not result.success
     assert result.stage == "close" and "does not touch" in result.reason
+
+
+def test_board_force_ignores_the_hand_touching_the_board():
+    """A hand-board contact must not be read as (or crash) the knife-board force."""
+    from kbgrasp.execution import Simulation
+
+    scene = build_scene(SceneConfig(PRESETS["train-3"], 0.0))
+    sim = Simulation(scene)
+    scene.set_board_collision(True)
+    board = scene.model.geom("board")
+    # Press the palm face (palm site, approach down) onto the board top.
+    top = sim.data.geom_xpos[board.id] + [0, 0, board.size[2]]
+    result = sim.ik.solve_best(top - [0, 0, 0.003], [0, 1, 0, 0])  # palm face 3 mm into the top
+    sim.set_arm(result.q)
+    sim.run(0.2)
+    assert sim.hand_touches_board()
+    force, parts = sim.board_force()
+    assert force == 0.0 and parts == set()
+    scene.set_board_collision(False)

@@ -16,7 +16,7 @@ from kbgrasp.smoke import DEFAULT_KNIVES, DEFAULT_YAWS, SmokeTrial, run_smoke
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "smoke",
-        help="scripted grasps: does the simulated hand hold a knife? (the default main job)",
+        help="scripted grasps: does the simulated hand hold a knife?",
         description=(
             "Build the knife-in-foam scene for each knife and yaw and run one scripted grasp per "
             "task: a top pinch of the blade (delivery) and a side wrap of the handle (tool use). "
