@@ -50,7 +50,7 @@ def held_state(noslip: int, task: Task) -> tuple[mujoco.MjModel, mujoco.MjData, 
     sim = Simulation(scene)
     _reach_and_grasp(sim, scripted_grasp(scene.placement, task), 0.08)
     sim.set_reference()
-    protocols.lift_out(sim, 0.15, 0.8)
+    protocols.lift_out(sim)
     return scene.model, sim.data, sim.data.ncon
 
 

@@ -21,28 +21,30 @@ EXTRACT_HEIGHT = 0.03  # [m]
 EXTRACT_TIME = 0.8  # [s]
 UP = np.array([0.0, 0.0, 1.0])
 
-SMOKE_LIFT = 0.15  # [m] in total, extraction included
-SMOKE_LIFT_TIME = 0.8  # [s] after the extraction
+LIFT_HEIGHT = 0.15  # [m] in total, extraction included (every protocol)
+LIFT_TIME = 0.8  # [s] after the extraction
 SMOKE_HOLD = 3.0  # [s]
 SMOKE_MAX_DROP = 0.005  # [m]
 SMOKE_MAX_ROTATION = np.radians(5.0)
 
 
-def lift_out(sim: Simulation, height: float, duration: float) -> None:
-    """Stage ``lift``: extract slowly, then lift to ``height`` [m] above the grasp."""
+def lift_out(sim: Simulation, height: float = LIFT_HEIGHT, duration: float = LIFT_TIME,
+             every_chunk=None) -> None:
+    """Stage ``lift``: extract slowly, then lift to ``height`` [m] above the grasp;
+    ``every_chunk(t)`` runs after each control update (slip and contact monitors)."""
     sim.stage = "lift"
     z0 = sim.knife_pose()[0][2]
-    sim.move_palm(EXTRACT_HEIGHT * UP, EXTRACT_TIME)
-    sim.move_palm((height - EXTRACT_HEIGHT) * UP, duration)
+    sim.move_palm(EXTRACT_HEIGHT * UP, EXTRACT_TIME, every_chunk)
+    sim.move_palm((height - EXTRACT_HEIGHT) * UP, duration, every_chunk)
     drop, rotation = sim.slip()
     rise = sim.knife_pose()[0][2] - z0
     sim.metrics["lift"] = {"rise": rise, "slip": drop, "rotation": rotation}
 
 
 def smoke(sim: Simulation) -> None:
-    """Issue 2's smoke grasp: lift 15 cm out of the foam, hold 3 s; the knife must stay put
-    in the hand (drop < 5 mm, rotation < 5 deg, measured from the lift start)."""
-    lift_out(sim, SMOKE_LIFT, SMOKE_LIFT_TIME)
+    """The smoke grasp: lift 15 cm out of the foam, hold 3 s; the knife must stay put in the
+    hand (drop < 5 mm, rotation < 5 deg, measured from the lift start)."""
+    lift_out(sim)
     sim.stage = "hold"
     sim.run(SMOKE_HOLD)
     drop, rotation = sim.slip()
@@ -53,8 +55,6 @@ def smoke(sim: Simulation) -> None:
 
 # -- delivery: lift the blade-grasped knife, carry it to a hand-over pose, hold ------------
 
-DELIVERY_LIFT = 0.15  # [m]
-DELIVERY_LIFT_TIME = 0.8  # [s] after the extraction
 CARRY_DISTANCE = 0.30  # [m] sideways (the easy direction for the WAM, wam_reach.md §2)
 CARRY_TIME = 1.5  # [s]
 HANDOVER_HOLD = 2.0  # [s]
@@ -113,10 +113,7 @@ def delivery(sim: Simulation) -> None:
         if sim.knife_pose()[0][2] - edge_z0 > out_height:
             touched.update(_foreign_contacts(sim))
 
-    sim.stage = "lift"
-    sim.move_palm(EXTRACT_HEIGHT * UP, EXTRACT_TIME, watch)
-    sim.move_palm((DELIVERY_LIFT - EXTRACT_HEIGHT) * UP, DELIVERY_LIFT_TIME, watch)
-    sim.metrics["lift"] = {"rise": sim.knife_pose()[0][2] - edge_z0}
+    lift_out(sim, every_chunk=watch)
     monitor.check()
 
     sim.stage = "carry"
@@ -169,11 +166,7 @@ def tool_use(sim: Simulation) -> None:
     in the hand."""
     require_hand_on(sim, "handle")
     monitor = SlipMonitor(sim)
-    sim.stage = "lift"
-    z0 = sim.knife_pose()[0][2]
-    sim.move_palm(EXTRACT_HEIGHT * UP, EXTRACT_TIME, monitor)
-    sim.move_palm((CUT_LIFT - EXTRACT_HEIGHT) * UP, DELIVERY_LIFT_TIME, monitor)
-    sim.metrics["lift"] = {"rise": sim.knife_pose()[0][2] - z0}
+    lift_out(sim, CUT_LIFT, every_chunk=monitor)
     monitor.check()
 
     sim.stage = "stroke"
