@@ -26,7 +26,6 @@ from tqdm import tqdm
 
 from kbgrasp.cli.options import (
     TRAINING_YAWS_DEG,
-    _argtype,
     add_db,
     add_json,
     add_knife,
@@ -35,6 +34,7 @@ from kbgrasp.cli.options import (
     add_tasks,
     add_workers,
     add_yaws,
+    integer,
     knives_or_default,
 )
 from kbgrasp.collection import DEFAULT_MAX_ATTEMPTS, Slot, SlotOutcome, collect_slot
@@ -45,16 +45,6 @@ from kbgrasp.tasks import Task
 from kbgrasp.workers import spawn_pool
 
 DEFAULT_DB = Path("results/kb.sqlite")
-
-
-def parse_max_attempts(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise ValueError(f"max attempts {text!r} is not an integer") from None
-    if value < 1:
-        raise ValueError(f"max attempts must be >= 1, got {value}")
-    return value
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -76,7 +66,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_tasks(parser)
     add_seed(parser)
     add_workers(parser)
-    parser.add_argument("--max-attempts", type=_argtype(parse_max_attempts), default=DEFAULT_MAX_ATTEMPTS,
+    parser.add_argument("--max-attempts", type=integer("max attempts", 1), default=DEFAULT_MAX_ATTEMPTS,
                         metavar="N", help=f"attempts per slot before it counts as failed (default: "
                                           f"{DEFAULT_MAX_ATTEMPTS})")
     add_db(parser, DEFAULT_DB)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from kbgrasp.build import DEFAULT_NAME
 from kbgrasp.cli.collect import DEFAULT_DB
-from kbgrasp.cli.options import _argtype, add_db, add_knife, add_seed, add_tasks, add_workers, add_yaws
+from kbgrasp.cli.options import _argtype, add_db, add_knife, add_seed, add_tasks, add_workers, add_yaws, integer
 from kbgrasp.cli.replay import check_output
 from kbgrasp.errors import UserError
 from kbgrasp.evaluation import Sizes, evaluate
@@ -18,23 +18,6 @@ from kbgrasp.report import evaluation_tables
 from kbgrasp.workers import spawn_executor
 
 DEFAULT_OUT = Path("results/evaluation")
-
-
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise ValueError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise ValueError(f"{value} must be >= 0")
-    return value
-
-
-def _positive(text: str) -> int:
-    value = _count(text)
-    if value < 1:
-        raise ValueError(f"{value} must be >= 1")
-    return value
 
 
 def _number(text: str) -> float:
@@ -85,13 +68,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_knife(group, default=",".join(NOVEL_KNIVES))
     add_yaws(group)
     add_tasks(group)
-    group.add_argument("--sweep-knives", type=_argtype(_count), default=d.sweep_knives, metavar="N",
+    group.add_argument("--sweep-knives", type=integer("--sweep-knives", 0), default=d.sweep_knives, metavar="N",
                        help=f"random knives inside the training dims, and as many beyond (default: {d.sweep_knives})")
-    group.add_argument("--sweep-yaws", type=_argtype(_count), default=d.sweep_yaws, metavar="N",
+    group.add_argument("--sweep-yaws", type=integer("--sweep-yaws", 0), default=d.sweep_yaws, metavar="N",
                        help=f"random yaws per sweep knife (default: {d.sweep_yaws})")
     group.add_argument("--margin", type=_argtype(_number), default=d.margin, metavar="FRACTION",
                        help=f"how far beyond the training dims the outside knives go (default: {d.margin:g})")
-    group.add_argument("--robust-stride", type=_argtype(_positive), default=d.robust_stride, metavar="N",
+    group.add_argument("--robust-stride", type=integer("--robust-stride", 1), default=d.robust_stride, metavar="N",
                        help=f"robustness runs every N-th yaw (default: {d.robust_stride})")
     group.add_argument("--dims-noise", type=_argtype(_number), default=d.dims_noise_cm, metavar="CM",
                        help=f"sigma of the perceived dims' noise [cm] (default: {d.dims_noise_cm:g})")
@@ -101,9 +84,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="friction scales (default: " + ",".join(f"{f:g}" for f in d.frictions) + ")")
     group.add_argument("--timestep", type=_argtype(_number), default=d.timestep, metavar="S",
                        help=f"the perturbed timestep [s] (default: {d.timestep:g}, half the nominal)")
-    group.add_argument("--curve-block", type=_argtype(_positive), default=d.curve_block, metavar="N",
+    group.add_argument("--curve-block", type=integer("--curve-block", 1), default=d.curve_block, metavar="N",
                        help=f"trials per learning-curve block (default: {d.curve_block})")
-    group.add_argument("--curve-orders", type=_argtype(_count), default=d.curve_orders, metavar="N",
+    group.add_argument("--curve-orders", type=integer("--curve-orders", 0), default=d.curve_orders, metavar="N",
                        help=f"seeded random orders of the learning curve (default: {d.curve_orders})")
     parser.set_defaults(func=run)
 

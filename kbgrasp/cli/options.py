@@ -48,14 +48,20 @@ def parse_yaws(text: str) -> list[float]:
     return values
 
 
-def parse_workers(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise ValueError(f"workers {text!r} is not an integer") from None
-    if value < 1:
-        raise ValueError(f"workers must be >= 1, got {value}")
-    return value
+def integer(name: str, minimum: int):
+    """An argparse type for an integer option ``name`` that must be >= ``minimum``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise ValueError(f"{name} {text!r} is not an integer") from None
+        if value < minimum:
+            raise ValueError(f"{name} must be >= {minimum}, got {value}")
+        return value
+
+    parse.__name__ = name.replace(" ", "_")
+    return _argtype(parse)
 
 
 def add_knife(parser: argparse.ArgumentParser, default: str | None = None, repeatable: bool = True) -> None:
@@ -104,7 +110,7 @@ def add_seed(parser: argparse.ArgumentParser, default: int = 0) -> None:
 def add_workers(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers",
-        type=_argtype(parse_workers),
+        type=integer("workers", 1),
         default=os.cpu_count() or 1,
         metavar="N",
         help="worker processes (default: the number of cores)",
