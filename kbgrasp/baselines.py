@@ -20,7 +20,7 @@ Selection is eq 13 restricted to the task, as :meth:`kbgrasp.som.codebook.Codebo
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 
 import kmedoids
 import numpy as np
@@ -78,14 +78,15 @@ def codes_per_task(codebook: Codebook) -> dict[Task, int]:
     return sizes
 
 
-def _task_rows(table: CandidateTable, task: Task) -> np.ndarray:
-    rows = table.psi[np.all(table.psi[:, layout.SLICE_T] == layout.task_code(task), axis=1)]
-    return rows
-
-
-def _check_size(task: Task, k: int, n: int) -> None:
-    if not 1 <= k <= n:
-        raise ValueError(f"cannot cluster {n} {task.value} candidates into {k} clusters")
+def _task_groups(table: CandidateTable, sizes: Mapping[Task, int]) -> Iterator[tuple[Task, int, np.ndarray]]:
+    """(task, cluster count, that task's candidate rows) for every task with k > 0."""
+    for task, k in sizes.items():
+        if k == 0:
+            continue
+        rows = table.psi[np.all(table.psi[:, layout.SLICE_T] == layout.task_code(task), axis=1)]
+        if not 1 <= k <= len(rows):
+            raise ValueError(f"cannot cluster {len(rows)} {task.value} candidates into {k} clusters")
+        yield task, k, rows
 
 
 def _unit(q: np.ndarray) -> np.ndarray:
@@ -96,11 +97,7 @@ def kmeans_codebook(table: CandidateTable, sizes: Mapping[Task, int], seed: int 
     """k-means (scikit-learn, k-means++, 10 inits) of each task's candidates on (D, O, G);
     centroids' O and hand quaternions renormalized."""
     codes = []
-    for task, k in sizes.items():
-        rows = _task_rows(table, task)
-        if k == 0:
-            continue
-        _check_size(task, k, len(rows))
+    for task, k, rows in _task_groups(table, sizes):
         model = KMeans(n_clusters=k, n_init=10, random_state=seed).fit(rows[:, layout.SLICE_D.start:])
         centres = np.empty((k, layout.PSI_WIDTH))
         centres[:, layout.SLICE_T] = layout.task_code(task)
@@ -115,11 +112,7 @@ def kmedoids_codebook(table: CandidateTable, sizes: Mapping[Task, int], seed: in
     """k-medoids (FasterPAM, Euclidean on (D, O, G)) of each task's candidates; medoids are
     candidates, so their psi rows are codes as they are."""
     codes = []
-    for task, k in sizes.items():
-        rows = _task_rows(table, task)
-        if k == 0:
-            continue
-        _check_size(task, k, len(rows))
+    for _, k, rows in _task_groups(table, sizes):
         X = rows[:, layout.SLICE_D.start:]
         dissimilarity = np.sqrt(((X[:, None, :] - X[None, :, :]) ** 2).sum(axis=2))
         result = kmedoids.fasterpam(dissimilarity, k, random_state=seed, init="random")

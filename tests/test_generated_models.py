@@ -1,5 +1,5 @@
-"""Generated model files (scripts/make_models.py) are fresh, and the arm+hand URDF loads
-in yourdfpy, MuJoCo and Rerun with the MJCF's kinematics."""
+"""Generated model files (scripts/make_models.py) are fresh, and the arm+hand URDF has the
+MJCF's kinematics in yourdfpy (tests/test_urdf_export.py loads it in Rerun)."""
 
 import mujoco
 import numpy as np
@@ -46,20 +46,3 @@ def test_wam_bhand_urdf_fingertips_match_the_mjcf():
         for body in ("hand/f1_dist", "hand/f2_dist", "hand/f3_dist"):
             transform = robot.get_transform(body, robot.base_link)
             assert np.abs(transform[:3, 3] - data.body(body).xpos).max() < 1e-6
-
-
-def test_wam_bhand_urdf_loads_in_rerun(tmp_path):
-    import rerun as rr
-    from rerun.chunk import RrdReader
-
-    rr.set_strict_mode(True)
-    try:
-        rec = rr.RecordingStream("kbgrasp_urdf_test")
-        rrd = tmp_path / "robot.rrd"
-        rec.save(str(rrd))
-        rec.log_file_from_path(str(WAM_BHAND_URDF), static=True)
-        rec.disconnect()
-    finally:
-        rr.set_strict_mode(False)
-    paths = {c.entity_path for c in RrdReader(str(rrd)).stream().to_chunks()}
-    assert any("f3_dist" in p for p in paths)

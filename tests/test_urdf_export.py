@@ -183,7 +183,12 @@ def test_wam_urdf_content():
     assert {"link3_tube_collision", "link3_tube_collision_end1", "link3_tube_collision_end2"} <= names
 
 
-def test_wam_urdf_loads_in_rerun(tmp_path):
+@pytest.mark.parametrize("name, expected", [
+    ("wam", {"/wam/visual_geometries/link7/link7_visual",
+             "/wam/collision_geometries/cylinder/link4/link4_forearm_collision"}),
+    ("wam_bhand", {"/wam_bhand/visual_geometries/link7/link7_visual"}),
+])
+def test_committed_urdf_loads_in_rerun(tmp_path, name, expected):
     rr = pytest.importorskip("rerun")
     from rerun.chunk import RrdReader
 
@@ -191,15 +196,16 @@ def test_wam_urdf_loads_in_rerun(tmp_path):
     rr.set_strict_mode(True)
     try:
         rec = rr.RecordingStream("kbgrasp_urdf_test")
-        rrd = tmp_path / "wam.rrd"
+        rrd = tmp_path / f"{name}.rrd"
         rec.save(str(rrd))
-        rec.log_file_from_path(str(WAM_URDF), static=True)
+        rec.log_file_from_path(str(WAM_URDF.with_name(f"{name}.urdf")), static=True)
         rec.disconnect()
     finally:
         rr.set_strict_mode(previous)
     paths = {c.entity_path for c in RrdReader(str(rrd)).stream().to_chunks()}
-    assert "/wam/visual_geometries/link7/link7_visual" in paths
-    assert "/wam/collision_geometries/cylinder/link4/link4_forearm_collision" in paths
+    assert expected <= paths
+    if name == "wam_bhand":
+        assert any("f3_dist" in p for p in paths)
 
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")  # yourdfpy mesh loading calls a deprecated trimesh API
