@@ -6,7 +6,6 @@ import argparse
 
 from kbgrasp.build import DEFAULT_NAME, NetworkParameters, build_codebook
 from kbgrasp.cli.options import add_db
-from kbgrasp.cli.collect import DEFAULT_DB
 from kbgrasp.knowledge_base import KnowledgeBase
 
 
@@ -30,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Section VI-B settings; docs/paper-notes.md says which delta goes to which layer and why."
         ),
     )
-    add_db(parser, DEFAULT_DB)
+    add_db(parser)
     parser.add_argument("--name", default=DEFAULT_NAME, help=f"codebook name (default: {DEFAULT_NAME})")
     parser.add_argument("--n-iter", type=int, default=d.n_iter, help=f"BLSOM epochs n (default: {d.n_iter})")
     parser.add_argument("--sigma-h0", type=float, default=d.sigma_h0,

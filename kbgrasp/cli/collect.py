@@ -25,6 +25,7 @@ from typing import Any
 from tqdm import tqdm
 
 from kbgrasp.cli.options import (
+    DEFAULT_DB,
     TRAINING_YAWS_DEG,
     add_db,
     add_json,
@@ -43,9 +44,6 @@ from kbgrasp.knife import TRAINING_KNIVES, KnifeDims, knife_label
 from kbgrasp.knowledge_base import KnowledgeBase, SlotStatus, check_database_path
 from kbgrasp.tasks import Task
 from kbgrasp.workers import spawn_pool
-
-DEFAULT_DB = Path("results/kb.sqlite")
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -69,7 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--max-attempts", type=integer("max attempts", 1), default=DEFAULT_MAX_ATTEMPTS,
                         metavar="N", help=f"attempts per slot before it counts as failed (default: "
                                           f"{DEFAULT_MAX_ATTEMPTS})")
-    add_db(parser, DEFAULT_DB)
+    add_db(parser)
     parser.set_defaults(db=None)  # None: the default path, whose directory is created
     add_rrd(parser)
     add_json(parser)

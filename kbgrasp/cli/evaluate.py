@@ -6,9 +6,17 @@ import argparse
 import json
 from pathlib import Path
 
-from kbgrasp.build import DEFAULT_NAME
-from kbgrasp.cli.collect import DEFAULT_DB
-from kbgrasp.cli.options import _argtype, add_db, add_knife, add_seed, add_tasks, add_workers, add_yaws, integer
+from kbgrasp.cli.options import (
+    _argtype,
+    add_codebook,
+    add_db,
+    add_knife,
+    add_seed,
+    add_tasks,
+    add_workers,
+    add_yaws,
+    integer,
+)
 from kbgrasp.cli.replay import check_output
 from kbgrasp.errors import UserError
 from kbgrasp.evaluation import Sizes, evaluate
@@ -55,9 +63,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "5.3 minutes on 2 cores (docs/evaluation.md); the options below scale each part."
         ),
     )
-    add_db(parser, DEFAULT_DB)
-    parser.add_argument("--codebook", default=DEFAULT_NAME, metavar="NAME",
-                        help=f"the built codebook to evaluate (default: {DEFAULT_NAME})")
+    add_db(parser)
+    add_codebook(parser, "the built codebook to evaluate")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
                         help=f"directory for evaluation.json and evaluation.md (default: {DEFAULT_OUT})")
     parser.add_argument("--json", type=Path, metavar="PATH",

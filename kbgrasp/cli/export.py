@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from kbgrasp.cli.collect import DEFAULT_DB
 from kbgrasp.cli.options import add_db
 from kbgrasp.errors import UserError
 from kbgrasp.knowledge_base import KnowledgeBase, export, export_format
@@ -23,7 +22,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "attempts, then the psi columns). Floats are exact; the same candidates give the same bytes."
         ),
     )
-    add_db(parser, DEFAULT_DB)
+    add_db(parser)
     parser.add_argument("--out", type=Path, required=True, metavar="FILE.npz|FILE.csv",
                         help="the export; the extension picks the format")
     parser.set_defaults(func=run)

@@ -117,9 +117,19 @@ def add_workers(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def add_db(parser: argparse.ArgumentParser, default: Path) -> None:
-    parser.add_argument("--db", type=Path, default=default, metavar="PATH",
-                        help=f"grasp knowledge base, SQLite (default: {default})")
+DEFAULT_DB = Path("results/kb.sqlite")
+
+
+def add_db(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--db", type=Path, default=DEFAULT_DB, metavar="PATH",
+                        help=f"grasp knowledge base, SQLite (default: {DEFAULT_DB})")
+
+
+def add_codebook(parser: argparse.ArgumentParser, what: str) -> None:
+    from kbgrasp.build import DEFAULT_NAME
+
+    parser.add_argument("--codebook", default=DEFAULT_NAME, metavar="NAME",
+                        help=f"{what} (default: {DEFAULT_NAME}, as kbgrasp build names it)")
 
 
 def add_rrd(parser: argparse.ArgumentParser) -> None:

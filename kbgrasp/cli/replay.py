@@ -12,9 +12,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from kbgrasp.build import DEFAULT_NAME
-from kbgrasp.cli.collect import DEFAULT_DB
 from kbgrasp.cli.options import (
+    add_codebook,
     TRAINING_YAWS_DEG,
     add_db,
     add_json,
@@ -46,9 +45,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Table IV knives novel-1..3, the 36 training yaws, both tasks. Headless."
         ),
     )
-    add_db(parser, DEFAULT_DB)
-    parser.add_argument("--codebook", default=DEFAULT_NAME, metavar="NAME",
-                        help=f"the codebook to use (default: {DEFAULT_NAME}, as kbgrasp build names it)")
+    add_db(parser)
+    add_codebook(parser, "the codebook to use")
     add_knife(parser, default=",".join(NOVEL_KNIVES))
     add_yaws(parser)
     add_tasks(parser)
