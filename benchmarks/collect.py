@@ -118,9 +118,11 @@ class PartTimer:
 
 def profile_parts(seed: int, yaws: list[float]) -> dict:
     """Run every training knife x ``yaws`` x task in this process with timers on the parts."""
-    from kbgrasp import collection, execution, ik
-    from kbgrasp.collection import Slot, collect_slot
-    from kbgrasp.knife import PRESETS, TRAINING_KNIVES
+    from kbgrasp.knowledge import collection
+    from kbgrasp.sim import execution
+    from kbgrasp.sim import ik
+    from kbgrasp.knowledge.collection import Slot, collect_slot
+    from kbgrasp.knife.dims import PRESETS, TRAINING_KNIVES
     from kbgrasp.tasks import Task
 
     timer = PartTimer()
@@ -157,8 +159,8 @@ def profile_parts(seed: int, yaws: list[float]) -> dict:
 
 
 def cprofile_slot(seed: int) -> str:
-    from kbgrasp.collection import Slot, collect_slot
-    from kbgrasp.knife import PRESETS
+    from kbgrasp.knowledge.collection import Slot, collect_slot
+    from kbgrasp.knife.dims import PRESETS
     from kbgrasp.tasks import Task
 
     prof = cProfile.Profile()

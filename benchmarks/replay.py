@@ -41,8 +41,8 @@ TARGET_WALL_S = 30.0
 
 def prepare(db: Path, tmp: Path) -> Path:
     """A copy of ``db`` with its codebook freshly built."""
-    from kbgrasp.build import build_codebook
-    from kbgrasp.knowledge_base import KnowledgeBase
+    from kbgrasp.planner.build import build_codebook
+    from kbgrasp.knowledge.store import KnowledgeBase
 
     copy = tmp / "kb.sqlite"
     with KnowledgeBase.open(db, readonly=True) as kb:  # validates the file; a consistent read
@@ -88,7 +88,7 @@ def run_cli(db: Path, workers: int, tmp: Path) -> dict:
 
 def _warm_up(_: int) -> int:
     """A job that makes a worker import what a trial needs (MuJoCo, the scene, the protocols)."""
-    import kbgrasp.replay  # noqa: F401 - the import is the warm-up
+    import kbgrasp.planner.replay  # noqa: F401 - the import is the warm-up
 
     time.sleep(0.2)  # long enough that every worker gets one
     return os.getpid()
@@ -99,9 +99,9 @@ def run_in_process(db: Path, workers: int) -> dict:
     import warnings
 
     from kbgrasp.cli.replay import KnowledgeBaseLearner
-    from kbgrasp.knife import NOVEL_KNIVES, PRESETS
-    from kbgrasp.knowledge_base import KnowledgeBase
-    from kbgrasp.replay import ROUND_SIZE, Query, replay
+    from kbgrasp.knife.dims import NOVEL_KNIVES, PRESETS
+    from kbgrasp.knowledge.store import KnowledgeBase
+    from kbgrasp.planner.replay import ROUND_SIZE, Query, replay
     from kbgrasp.som import GrowthCapWarning
     from kbgrasp.tasks import Task
     from kbgrasp.workers import spawn_executor

@@ -21,12 +21,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 
-from kbgrasp import protocols  # noqa: E402
-from kbgrasp.execution import Simulation, _reach_and_grasp  # noqa: E402
-from kbgrasp.knife import PRESETS  # noqa: E402
+from kbgrasp.sim import protocols  # noqa: E402
+from kbgrasp.sim.execution import Simulation, _reach_and_grasp  # noqa: E402
+from kbgrasp.knife.dims import PRESETS  # noqa: E402
 from kbgrasp.paths import MODELS_DIR  # noqa: E402
-from kbgrasp.scene import SceneConfig, build_scene  # noqa: E402
-from kbgrasp.smoke import scripted_grasp  # noqa: E402
+from kbgrasp.sim.scene import SceneConfig, build_scene  # noqa: E402
+from kbgrasp.sim.smoke import scripted_grasp  # noqa: E402
 from kbgrasp.tasks import Task  # noqa: E402
 
 STEPS = 1000

@@ -31,8 +31,8 @@ import numpy as np  # noqa: E402
 from kbgrasp import psi  # noqa: E402
 from kbgrasp.som import GrowthCapWarning, LayeredNetwork, init_gaussian_kernel  # noqa: E402
 from kbgrasp.som.blsom import epoch  # noqa: E402
-from kbgrasp.som.datasets import TABLE_III_DIMS_CM, knife_like, study_2d  # noqa: E402
-from kbgrasp.som.study import run_study  # noqa: E402
+from kbgrasp.som.study.datasets import TABLE_III_DIMS_CM, knife_like, study_2d  # noqa: E402
+from kbgrasp.som.study.study import run_study  # noqa: E402
 from kbgrasp.tasks import Task  # noqa: E402
 
 

@@ -16,9 +16,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from kbgrasp.paths import MODELS_DIR  # noqa: E402
-from kbgrasp.robot import write_wam_bhand_xml  # noqa: E402
-from kbgrasp.scene import write_scene_xml  # noqa: E402
-from kbgrasp.urdf import export_urdf  # noqa: E402
+from kbgrasp.robot.spec import write_wam_bhand_xml  # noqa: E402
+from kbgrasp.sim.scene import write_scene_xml  # noqa: E402
+from kbgrasp.robot.urdf import export_urdf  # noqa: E402
 
 
 def main() -> int:

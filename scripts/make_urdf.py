@@ -17,7 +17,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from kbgrasp.paths import MODELS_DIR  # noqa: E402
-from kbgrasp.urdf import DEFAULT_VELOCITY, export_urdf  # noqa: E402
+from kbgrasp.robot.urdf import DEFAULT_VELOCITY, export_urdf  # noqa: E402
 
 
 def _joint_velocity(text: str) -> tuple[str, float]:

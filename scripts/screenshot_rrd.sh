@@ -18,11 +18,13 @@ import mujoco
 import numpy as np
 from PIL import Image
 
-from kbgrasp import protocols, recording
-from kbgrasp.execution import TrialLog, execute
-from kbgrasp.knife import PRESETS
-from kbgrasp.scene import KNIFE_BODY, SceneConfig, build_scene
-from kbgrasp.smoke import scripted_grasp
+from kbgrasp.sim import protocols
+
+from kbgrasp.recording.rerun import rerun as recording
+from kbgrasp.sim.execution import TrialLog, execute
+from kbgrasp.knife.dims import PRESETS
+from kbgrasp.sim.scene import KNIFE_BODY, SceneConfig, build_scene
+from kbgrasp.sim.smoke import scripted_grasp
 from kbgrasp.tasks import Task
 
 TOLERANCE = 1e-5  # [m] and [rad]; the viewer holds float32 poses

@@ -7,7 +7,7 @@ import pytest
 
 from kbgrasp.cli import main
 from kbgrasp.cli.options import parse_yaws
-from kbgrasp.knife import PRESETS, KnifeDims, parse_knife
+from kbgrasp.knife.dims import PRESETS, KnifeDims, parse_knife
 from kbgrasp.tasks import Task, parse_tasks
 
 

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from kbgrasp import knowledge_base
+from kbgrasp.knowledge import store as knowledge_base
 from kbgrasp.cli import main
-from kbgrasp.knowledge_base import KnowledgeBase
+from kbgrasp.knowledge.store import KnowledgeBase
 
 SUBSET = ["--knife", "train-1", "--knife", "train-5", "--yaws", "0,120,240", "--max-attempts", "3", "--quiet"]
 N_SLOTS = 2 * 3 * 2
@@ -191,8 +191,8 @@ def test_ctrl_c_keeps_finished_slots_and_exits_130(tmp_path):
 
 def _fake_collect_slot(slot, seed, max_attempts=10, record=False, scene_config=None):
     """A slot whose first attempt fails and second succeeds, without simulation."""
-    from kbgrasp.collection import Attempt, SlotOutcome, candidate_psi
-    from kbgrasp.execution import TrialResult
+    from kbgrasp.knowledge.collection import Attempt, SlotOutcome, candidate_psi
+    from kbgrasp.sim.execution import TrialResult
 
     out = SlotOutcome(slot, seed)
     for i in range(max_attempts):
@@ -235,7 +235,7 @@ def test_default_database_path_is_created(tmp_path, monkeypatch):
 
 
 def test_rrd_records_every_attempt(tmp_path, capsys):
-    from kbgrasp.recording import recorded_trials
+    from kbgrasp.recording.rerun import recorded_trials
 
     rrd = tmp_path / "t.rrd"
     args = ["collect", "--knife", "train-1", "--yaws", "0", "--tasks", "tool-use", "--max-attempts", "3",

@@ -11,12 +11,14 @@ import numpy as np
 import pytest
 from scipy.stats import binomtest
 
-from kbgrasp import baselines, evaluation
+from kbgrasp.planner import baselines
+
+from kbgrasp.evaluation import experiments as evaluation
 from kbgrasp import psi as layout
 from kbgrasp.cli import main
-from kbgrasp.knife import PRESETS, KnifeDims
-from kbgrasp.knowledge_base import CandidateTable, KnowledgeBase
-from kbgrasp.replay import Query, select
+from kbgrasp.knife.dims import PRESETS, KnifeDims
+from kbgrasp.knowledge.store import CandidateTable, KnowledgeBase
+from kbgrasp.planner.replay import Query, select
 from kbgrasp.tasks import Task
 
 
@@ -227,7 +229,7 @@ def test_evaluate_bad_knowledge_base_is_one_line(tmp_path, capsys, setup, expect
     if setup != "missing":
         KnowledgeBase.open(db, create=True).close()
     if setup == "unbuilt":
-        from kbgrasp.collection import Slot, collect_slot
+        from kbgrasp.knowledge.collection import Slot, collect_slot
 
         with KnowledgeBase.open(db) as kb:
             kb.record_slot(collect_slot(Slot(PRESETS["train-3"], 0.0, Task.DELIVERY), 0), 3)
@@ -251,14 +253,14 @@ def test_demo_report_from_a_tiny_replay_and_evaluation(tiny_kb, tiny_evaluation,
     """The demo's last step: stills, MP4s and report.md from a replay JSON and an evaluation
     (the Rerun viewer replaced by its no-viewer note, which is what the report must survive)."""
     from kbgrasp.cli import demo
-    from kbgrasp.report import write_report
+    from kbgrasp.evaluation.report import write_report
 
     out = tiny_evaluation[0].parent
     assert _run(["replay", "--db", str(tiny_kb), "--knife", "train-3", "--yaws", "0", "--no-update",
                  "--workers", "1", "--json", str(out / "replay.json")]) == 0
     rows = json.loads((out / "replay.json").read_text())["trials"]
     monkeypatch.setattr(demo, "rerun_screenshot", lambda rrd, shown, png: {"png": None, "note": "no viewer here"})
-    from kbgrasp import video
+    from kbgrasp.recording import video
 
     render = video.render_trial
     monkeypatch.setattr(video, "render_trial", lambda scene, log, path: render(scene, log, path, fps=2))  # fast

@@ -7,9 +7,9 @@ import pytest
 import yourdfpy
 
 from kbgrasp.paths import MODELS_DIR, SCENES_DIR
-from kbgrasp.robot import write_wam_bhand_xml
-from kbgrasp.scene import write_scene_xml
-from kbgrasp.urdf import build_urdf
+from kbgrasp.robot.spec import write_wam_bhand_xml
+from kbgrasp.sim.scene import write_scene_xml
+from kbgrasp.robot.urdf import build_urdf
 
 WAM_BHAND_URDF = MODELS_DIR / "wam_bhand.urdf"
 

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from kbgrasp.hand import INNER_MAX, BarrettHandController, FingerState
+from kbgrasp.robot.hand import INNER_MAX, BarrettHandController, FingerState
 from kbgrasp.paths import MODELS_DIR
 
 DT = 0.002

@@ -9,8 +9,8 @@ import pytest
 import trimesh
 
 from kbgrasp.cli import main
-from kbgrasp.knife import PRESETS, KnifeDims
-from kbgrasp.knife_geometry import build_knife
+from kbgrasp.knife.dims import PRESETS, KnifeDims
+from kbgrasp.knife.geometry import build_knife
 
 
 @pytest.mark.parametrize("suffix", ["stl", "obj", "STL"])

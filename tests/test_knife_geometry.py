@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from kbgrasp import knife_geometry as kg
-from kbgrasp.knife import (
+from kbgrasp.knife import geometry as kg
+from kbgrasp.knife.dims import (
     MAX_LENGTH_CM,
     MAX_THICKNESS_CM,
     MAX_WIDTH_CM,

@@ -4,9 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from kbgrasp.knife import PRESETS
-from kbgrasp.knife_geometry import PARTS, KnifeGeometry, build_knife
-from kbgrasp.knife_model import COLLISION_GROUP, FREE_JOINT, SITES, VISUAL_GEOM, VISUAL_GROUP, knife_spec
+from kbgrasp.knife.dims import PRESETS
+from kbgrasp.knife.geometry import PARTS, KnifeGeometry, build_knife
+from kbgrasp.knife.model import COLLISION_GROUP, FREE_JOINT, SITES, VISUAL_GEOM, VISUAL_GROUP, knife_spec
 
 
 @pytest.fixture(scope="module", params=["train-1", "train-5", "novel-3"])

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from kbgrasp import psi as psi_layout
-from kbgrasp.collection import Attempt, Slot, SlotOutcome, candidate_psi
+from kbgrasp.knowledge.collection import Attempt, Slot, SlotOutcome, candidate_psi
 from kbgrasp.errors import UserError
-from kbgrasp.execution import TrialResult
-from kbgrasp.knife import PRESETS
-from kbgrasp.knowledge_base import (
+from kbgrasp.sim.execution import TrialResult
+from kbgrasp.knife.dims import PRESETS
+from kbgrasp.knowledge.store import (
     META_COLUMNS,
     PSI_COLUMNS,
     SCHEMA_VERSION,
@@ -22,7 +22,7 @@ from kbgrasp.knowledge_base import (
     read_csv,
 )
 from kbgrasp.som import LayeredNetwork
-from kbgrasp.som.datasets import knife_like
+from kbgrasp.som.study.datasets import knife_like
 from kbgrasp.tasks import Task
 
 

@@ -11,13 +11,15 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from kbgrasp import protocols, recording
-from kbgrasp.execution import TrialLog, execute
-from kbgrasp.grasp import Grasp
-from kbgrasp.knife import PRESETS
-from kbgrasp.robot import ARM_JOINTS, HAND_PREFIX, arm_qpos_adr
-from kbgrasp.scene import KNIFE_BODY, SceneConfig, build_scene
-from kbgrasp.smoke import scripted_grasp
+from kbgrasp.sim import protocols
+
+from kbgrasp.recording import rerun as recording
+from kbgrasp.sim.execution import TrialLog, execute
+from kbgrasp.sim.grasp import Grasp
+from kbgrasp.knife.dims import PRESETS
+from kbgrasp.robot.spec import ARM_JOINTS, HAND_PREFIX, arm_qpos_adr
+from kbgrasp.sim.scene import KNIFE_BODY, SceneConfig, build_scene
+from kbgrasp.sim.smoke import scripted_grasp
 from kbgrasp.tasks import Task
 
 HOLD = "train-3/yaw040/tool-use/a1"  # a smoke grasp that holds

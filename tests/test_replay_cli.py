@@ -16,7 +16,7 @@ import pytest
 
 from kbgrasp import psi as layout
 from kbgrasp.cli import main
-from kbgrasp.knowledge_base import KnowledgeBase
+from kbgrasp.knowledge.store import KnowledgeBase
 from kbgrasp.tasks import Task
 
 ROOT = Path(__file__).resolve().parent.parent

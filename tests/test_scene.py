@@ -8,10 +8,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from kbgrasp.knife import PRESETS
+from kbgrasp.knife.dims import PRESETS
 from kbgrasp.paths import MODELS_DIR, SCENES_DIR
-from kbgrasp.robot import wam_bhand_spec
-from kbgrasp.scene import KNIFE_BODY, SceneConfig, build_scene, build_scene_spec
+from kbgrasp.robot.spec import wam_bhand_spec
+from kbgrasp.sim.scene import KNIFE_BODY, SceneConfig, build_scene, build_scene_spec
 
 MODEL_FILES = sorted(MODELS_DIR.glob("*.xml")) + sorted(SCENES_DIR.glob("*.xml"))
 TRAINING_YAWS = [10.0 * i for i in range(36)]

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from kbgrasp import protocols
-from kbgrasp.execution import execute
-from kbgrasp.grasp import Grasp
-from kbgrasp.knife import PRESETS
-from kbgrasp.scene import SceneConfig, build_scene
-from kbgrasp.smoke import run_smoke, scripted_grasp
+from kbgrasp.sim import protocols
+from kbgrasp.sim.execution import execute
+from kbgrasp.sim.grasp import Grasp
+from kbgrasp.knife.dims import PRESETS
+from kbgrasp.sim.scene import SceneConfig, build_scene
+from kbgrasp.sim.smoke import run_smoke, scripted_grasp
 from kbgrasp.tasks import Task
 
 
@@ -47,7 +47,7 @@ def test_a_grasp_in_the_air_fails_at_close():
 
 def test_board_force_ignores_the_hand_touching_the_board():
     """A hand-board contact must not be read as (or crash) the knife-board force."""
-    from kbgrasp.execution import Simulation
+    from kbgrasp.sim.execution import Simulation
 
     scene = build_scene(SceneConfig(PRESETS["train-3"], 0.0))
     sim = Simulation(scene)

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from kbgrasp.som import DensityGrowing, GrowingSOM, GrowthCapWarning, initial_count
-from kbgrasp.som.datasets import study_2d
+from kbgrasp.som.study.datasets import study_2d
 from kbgrasp.som.density import cfs
 from kbgrasp.som.growing import assess
 from kbgrasp.som.metrics import regions_captured

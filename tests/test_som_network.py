@@ -5,7 +5,7 @@ import pytest
 
 from kbgrasp import psi
 from kbgrasp.som import SCHEMA, Codebook, LayeredNetwork
-from kbgrasp.som.datasets import TABLE_III_DIMS_CM, knife_like
+from kbgrasp.som.study.datasets import TABLE_III_DIMS_CM, knife_like
 from kbgrasp.tasks import Task
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from kbgrasp.cli import main
-from kbgrasp.som.datasets import study_2d
-from kbgrasp.som.study import run_study
+from kbgrasp.som.study.datasets import study_2d
+from kbgrasp.som.study.study import run_study
 
 METHODS = ("fig4_proposed_blsom", "fig4_kaufman_blsom", "fig5_growing", "fig5_density")
 

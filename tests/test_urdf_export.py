@@ -1,4 +1,4 @@
-"""kbgrasp.urdf: the committed models/wam.urdf never drifts from wam.xml, it loads in yourdfpy, Rerun and MuJoCo,
+"""kbgrasp.robot.urdf: the committed models/wam.urdf never drifts from wam.xml, it loads in yourdfpy, Rerun and MuJoCo,
 and the exporter is general enough for the composed arm + hand (meshes, capsules, mimic, refs, offsets, prefixes)."""
 
 import math
@@ -13,7 +13,7 @@ import yourdfpy
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from kbgrasp import urdf
+from kbgrasp.robot import urdf
 from kbgrasp.paths import MODELS_DIR
 
 WAM_XML = MODELS_DIR / "wam.xml"

@@ -1,6 +1,6 @@
 """Flange forward kinematics: the DH oracle, the MJCF, the generated URDF (yourdfpy) and MuJoCo's import of it agree.
 
-The oracle is kbgrasp.dh (Barrett's LB7 standard-DH table, facts §1.1). It is itself checked against the reference
+The oracle is tests/wam_dh.py (Barrett's LB7 standard-DH table, facts §1.1). It is itself checked against the reference
 poses of wam_barretthand_facts.md §4, which give positions in the DH base frame (add 0.346 m for the mount face).
 """
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from kbgrasp import dh
+import wam_dh as dh
 from kbgrasp.paths import MODELS_DIR
 
 TOL = 1e-6  # [m] and rotation-matrix entries

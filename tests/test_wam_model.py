@@ -1,14 +1,14 @@
 """models/wam.xml: compiles, steps without warnings, matches Barrett's numbers, holds still, tracks, attaches.
 
 Numbers come from ../shared/reference/wam_barretthand_facts.md (§1.3 limits, §1.4 drives, §1.5 masses) and
-the raw libbarrett values in kbgrasp.dh; the documented figures (settling time, drift) are in models/README.md.
+the raw libbarrett values in tests/wam_dh.py; the documented figures (settling time, drift) are in models/README.md.
 """
 
 import mujoco
 import numpy as np
 import pytest
 
-from kbgrasp import dh
+import wam_dh as dh
 from kbgrasp.paths import MODELS_DIR
 
 WAM_XML = MODELS_DIR / "wam.xml"

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from kbgrasp.build import DEFAULT_NAME, NetworkParameters, build_codebook
+from kbgrasp.planner.build import DEFAULT_NAME, NetworkParameters, build_codebook
 from kbgrasp.cli.options import add_db
-from kbgrasp.knowledge_base import KnowledgeBase
+from kbgrasp.knowledge.store import KnowledgeBase
 
 
 def _pair(text: str) -> tuple[float, float]:

@@ -2,9 +2,9 @@
 the candidates in the grasp knowledge base (Section VI-B; docs/collection.md).
 
 Slots run in a process pool (``spawn`` start method: no forked MuJoCo or thread state);
-each worker returns its :class:`~kbgrasp.collection.SlotOutcome` and the main process is
+each worker returns its :class:`~kbgrasp.knowledge.collection.SlotOutcome` and the main process is
 the only writer of the database (one transaction per slot) and of the ``.rrd`` file.
-A slot's attempts depend only on the seed and the slot (:func:`kbgrasp.collection.slot_rng`),
+A slot's attempts depend only on the seed and the slot (:func:`kbgrasp.knowledge.collection.slot_rng`),
 and exports are sorted, so the result does not depend on the worker count or on resumes.
 """
 
@@ -38,10 +38,10 @@ from kbgrasp.cli.options import (
     integer,
     knives_or_default,
 )
-from kbgrasp.collection import DEFAULT_MAX_ATTEMPTS, Slot, SlotOutcome, collect_slot
+from kbgrasp.knowledge.collection import DEFAULT_MAX_ATTEMPTS, Slot, SlotOutcome, collect_slot
 from kbgrasp.errors import UserError
-from kbgrasp.knife import TRAINING_KNIVES, KnifeDims, knife_label
-from kbgrasp.knowledge_base import KnowledgeBase, SlotStatus, check_database_path
+from kbgrasp.knife.dims import TRAINING_KNIVES, KnifeDims, knife_label
+from kbgrasp.knowledge.store import KnowledgeBase, SlotStatus, check_database_path
 from kbgrasp.tasks import Task
 from kbgrasp.workers import spawn_pool
 
@@ -131,7 +131,7 @@ class Recorder:
     """Writes every attempt's TrialLog into one .rrd (main process only)."""
 
     def __init__(self, path: Path, seed: int) -> None:
-        from kbgrasp import recording
+        from kbgrasp.recording import rerun as recording
 
         self.seed = seed
         append = path.exists()
@@ -142,7 +142,7 @@ class Recorder:
             raise UserError(f"cannot record into {path}: {exc}") from None
 
     def log(self, outcome: SlotOutcome) -> None:
-        from kbgrasp.scene import SceneConfig, build_scene
+        from kbgrasp.sim.scene import SceneConfig, build_scene
 
         slot = outcome.slot
         fresh = [a for a in outcome.attempts if a.log is not None and trial_id(slot, a.index) not in self.known]

@@ -11,7 +11,7 @@ from typing import Any
 
 from kbgrasp.cli.options import add_seed, add_workers
 from kbgrasp.errors import UserError
-from kbgrasp.knowledge_base import check_database_path
+from kbgrasp.knowledge.store import check_database_path
 
 DEFAULT_OUT = Path("results")
 
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     db = out / "kb.sqlite"
     if db.exists():
         check_database_path(db, must_exist=True)
-        from kbgrasp.knowledge_base import KnowledgeBase
+        from kbgrasp.knowledge.store import KnowledgeBase
 
         with KnowledgeBase.open(db, readonly=True) as kb:  # refuse a foreign file or seed before any work
             if kb.seed is not None and kb.seed != args.seed:
@@ -106,8 +106,8 @@ def run(args: argparse.Namespace) -> int:
     steps["media"] = time.perf_counter() - t
     steps["total"] = time.perf_counter() - started
 
-    from kbgrasp.knowledge_base import KnowledgeBase
-    from kbgrasp.report import write_report
+    from kbgrasp.knowledge.store import KnowledgeBase
+    from kbgrasp.evaluation.report import write_report
 
     with KnowledgeBase.open(db, readonly=True) as kb:
         counts = {table: kb.count(table) for table in ("slots", "attempts", "candidates")}
@@ -137,8 +137,8 @@ def pick_showcase(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 def reexecute(row: dict[str, Any]):
     """The trial of a replay JSON row again, logged: the same query and commanded G give the
     same trial (the simulation is deterministic), whatever the codebook was at the time."""
-    from kbgrasp.knife import KnifeDims
-    from kbgrasp.replay import Query, execute_grasp
+    from kbgrasp.knife.dims import KnifeDims
+    from kbgrasp.planner.replay import Query, execute_grasp
     from kbgrasp.tasks import Task
 
     query = Query(KnifeDims(*row["knife"]), float(row["yaw_deg"]), Task(row["task"]))
@@ -154,9 +154,9 @@ def make_media(rows: list[dict[str, Any]], out: Path) -> dict[str, Any]:
     """Stills (PNG strips), MP4s and a Rerun viewer screenshot of the showcase trials, into
     ``out/img`` and ``out/video``; what was made, for the report."""
     from kbgrasp.cli.replay import trial_id
-    from kbgrasp.report import still_strip
-    from kbgrasp.scene import SceneConfig, build_scene
-    from kbgrasp.video import render_frames, render_trial
+    from kbgrasp.evaluation.report import still_strip
+    from kbgrasp.sim.scene import SceneConfig, build_scene
+    from kbgrasp.recording.video import render_frames, render_trial
 
     img, video = out / "img", out / "video"
     img.mkdir(exist_ok=True)
@@ -184,9 +184,9 @@ def make_media(rows: list[dict[str, Any]], out: Path) -> dict[str, Any]:
 def record_showcase(shown: list[dict[str, Any]], path: Path) -> Path | None:
     """The pictured trials again in a small .rrd of their own (the same trial ids as in
     replay.rrd): the viewer opens it in seconds, where the full replay.rrd is ~120 MB."""
-    from kbgrasp import recording
-    from kbgrasp.knife import knife_label
-    from kbgrasp.scene import SceneConfig, build_scene
+    from kbgrasp.recording import rerun as recording
+    from kbgrasp.knife.dims import knife_label
+    from kbgrasp.sim.scene import SceneConfig, build_scene
 
     if not shown:
         return None
@@ -231,8 +231,8 @@ def rerun_screenshot(rrd: Path | None, shown: list[dict[str, Any]], png: Path) -
     at = log.time[lift[len(lift) // 2]]
     os.environ.setdefault("RUST_LOG", "error")  # the viewer's INFO lines would bury the demo's output
     try:
-        from kbgrasp.recording import HeadlessViewer
-        from kbgrasp.scene import SceneConfig, build_scene
+        from kbgrasp.recording.rerun import HeadlessViewer
+        from kbgrasp.sim.scene import SceneConfig, build_scene
 
         query = SceneConfig(_knife(first["row"]), float(first["row"]["yaw_deg"]))
         with HeadlessViewer(rrd, port=free_port(), timeout=120.0) as viewer:
@@ -249,6 +249,6 @@ def rerun_screenshot(rrd: Path | None, shown: list[dict[str, Any]], png: Path) -
 
 
 def _knife(row: dict[str, Any]):
-    from kbgrasp.knife import KnifeDims
+    from kbgrasp.knife.dims import KnifeDims
 
     return KnifeDims(*row["knife"])

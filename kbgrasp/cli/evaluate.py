@@ -19,10 +19,10 @@ from kbgrasp.cli.options import (
 )
 from kbgrasp.cli.replay import check_output
 from kbgrasp.errors import UserError
-from kbgrasp.evaluation import Sizes, evaluate
-from kbgrasp.knife import NOVEL_KNIVES
-from kbgrasp.knowledge_base import KnowledgeBase
-from kbgrasp.report import evaluation_tables
+from kbgrasp.evaluation.experiments import Sizes, evaluate
+from kbgrasp.knife.dims import NOVEL_KNIVES
+from kbgrasp.knowledge.store import KnowledgeBase
+from kbgrasp.evaluation.report import evaluation_tables
 from kbgrasp.workers import spawn_executor
 
 DEFAULT_OUT = Path("results/evaluation")

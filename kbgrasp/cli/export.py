@@ -7,7 +7,7 @@ from pathlib import Path
 
 from kbgrasp.cli.options import add_db
 from kbgrasp.errors import UserError
-from kbgrasp.knowledge_base import KnowledgeBase, export, export_format
+from kbgrasp.knowledge.store import KnowledgeBase, export, export_format
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -7,8 +7,8 @@ from pathlib import Path
 
 from kbgrasp.cli.options import add_knife, knives_or_default
 from kbgrasp.errors import UserError
-from kbgrasp.knife import knife_label
-from kbgrasp.knife_geometry import PARTS, KnifeGeometry, build_knife
+from kbgrasp.knife.dims import knife_label
+from kbgrasp.knife.geometry import PARTS, KnifeGeometry, build_knife
 
 DEFAULT_KNIFE = "train-1"
 MESH_FORMATS = ("stl", "obj")

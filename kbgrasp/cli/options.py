@@ -11,7 +11,7 @@ import math
 import os
 from pathlib import Path
 
-from kbgrasp.knife import PRESETS, KnifeDims, parse_knife
+from kbgrasp.knife.dims import PRESETS, KnifeDims, parse_knife
 from kbgrasp.tasks import Task, parse_tasks
 
 TRAINING_YAWS_DEG = tuple(float(10 * i) for i in range(36))
@@ -126,7 +126,7 @@ def add_db(parser: argparse.ArgumentParser) -> None:
 
 
 def add_codebook(parser: argparse.ArgumentParser, what: str) -> None:
-    from kbgrasp.build import DEFAULT_NAME
+    from kbgrasp.planner.build import DEFAULT_NAME
 
     parser.add_argument("--codebook", default=DEFAULT_NAME, metavar="NAME",
                         help=f"{what} (default: {DEFAULT_NAME}, as kbgrasp build names it)")

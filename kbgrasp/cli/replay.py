@@ -25,9 +25,9 @@ from kbgrasp.cli.options import (
     knives_or_default,
 )
 from kbgrasp.errors import UserError
-from kbgrasp.knife import NOVEL_KNIVES, knife_label
-from kbgrasp.knowledge_base import KnowledgeBase
-from kbgrasp.replay import Query, ReplayTrial, replay
+from kbgrasp.knife.dims import NOVEL_KNIVES, knife_label
+from kbgrasp.knowledge.store import KnowledgeBase
+from kbgrasp.planner.replay import Query, ReplayTrial, replay
 from kbgrasp.som import Codebook, GrowthCapWarning
 from kbgrasp.workers import spawn_executor
 
@@ -169,7 +169,7 @@ def _replay(codebook: Codebook, queries: list[Query], learner, args: argparse.Na
 
 
 def _open_recording(path: Path):
-    from kbgrasp import recording
+    from kbgrasp.recording import rerun as recording
 
     try:
         return recording.RrdWriter(path, append=path.exists())
@@ -183,7 +183,7 @@ def trial_id(trial: ReplayTrial) -> str:
 
 
 def _record(trial: ReplayTrial, writer, video_dir: Path | None) -> None:
-    from kbgrasp.scene import SceneConfig, build_scene
+    from kbgrasp.sim.scene import SceneConfig, build_scene
 
     if trial.log is None or not trial.log.time:
         return
@@ -194,6 +194,6 @@ def _record(trial: ReplayTrial, writer, video_dir: Path | None) -> None:
                 "task": q.task.value, "code": trial.code, "executed G": trial.grasp}
         writer.log_trial(trial_id(trial), scene, trial.log, trial.result, info)
     if video_dir is not None:
-        from kbgrasp.video import render_trial
+        from kbgrasp.recording.video import render_trial
 
         render_trial(scene, trial.log, video_dir / f"{trial_id(trial)}.mp4")

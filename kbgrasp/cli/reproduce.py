@@ -11,9 +11,9 @@ import json
 from pathlib import Path
 
 from kbgrasp.cli.options import add_seed
-from kbgrasp.som.datasets import study_2d
-from kbgrasp.som.figures import draw
-from kbgrasp.som.study import StudyParams, read_csv, run_study
+from kbgrasp.som.study.datasets import study_2d
+from kbgrasp.som.study.figures import draw
+from kbgrasp.som.study.study import StudyParams, read_csv, run_study
 
 DEFAULT_OUT = Path("results/reproduce")
 

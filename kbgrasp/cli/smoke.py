@@ -9,8 +9,8 @@ import math
 from tqdm import tqdm
 
 from kbgrasp.cli.options import add_json, add_knife, add_tasks, add_yaws, knives_or_default
-from kbgrasp.knife import knife_label
-from kbgrasp.smoke import DEFAULT_KNIVES, DEFAULT_YAWS, SmokeTrial, run_smoke
+from kbgrasp.knife.dims import knife_label
+from kbgrasp.sim.smoke import DEFAULT_KNIVES, DEFAULT_YAWS, SmokeTrial, run_smoke
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -4,7 +4,7 @@ learn from each success.
 A replay trial is a (knife, yaw, task) the robot is asked to grasp. The planner knows the
 knife only by its bounding box and pose (Section II): the query is (task bits, dims [cm],
 yaw quaternion). The selected code's omega^G is executed with the same execution and
-task tests as collection (:mod:`kbgrasp.execution`, :mod:`kbgrasp.protocols`); a success
+task tests as collection (:mod:`kbgrasp.sim.execution`, :mod:`kbgrasp.sim.protocols`); a success
 becomes a candidate psi (with G as measured) that updates the codebook (Section V-B).
 
 Trials run in rounds of :data:`ROUND_SIZE`: the codebook is frozen within a round and
@@ -20,12 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kbgrasp.collection import PROTOCOLS, Slot, candidate_psi
-from kbgrasp.execution import TrialLog, TrialResult, execute
-from kbgrasp.grasp import Grasp
-from kbgrasp.knife import KnifeDims
+from kbgrasp.knowledge.collection import PROTOCOLS, Slot, candidate_psi
+from kbgrasp.sim.execution import TrialLog, TrialResult, execute
+from kbgrasp.sim.grasp import Grasp
+from kbgrasp.knife.dims import KnifeDims
 from kbgrasp.psi import yaw_quat
-from kbgrasp.scene import SceneConfig, build_scene
+from kbgrasp.sim.scene import SceneConfig, build_scene
 from kbgrasp.som import Codebook
 from kbgrasp.tasks import Task
 

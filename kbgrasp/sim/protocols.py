@@ -1,8 +1,8 @@
 """What a held knife must survive: the smoke test, delivery and tool use.
 
-Each protocol is a function of a :class:`kbgrasp.execution.Simulation` whose grasp has
+Each protocol is a function of a :class:`kbgrasp.sim.execution.Simulation` whose grasp has
 closed; it moves the arm, records metrics under ``sim.metrics[stage]`` and raises
-:class:`~kbgrasp.execution.StageFailure` when a test fails.
+:class:`~kbgrasp.sim.execution.StageFailure` when a test fails.
 
 Every protocol starts by pulling the knife out of the foam slowly (EXTRACT_HEIGHT at a
 peak of 5.6 cm/s): a fast pull-out jerks the knife in the hand as the blade leaves the
@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from kbgrasp.execution import Simulation, StageFailure
-from kbgrasp.scene import BOARD_DROP, CUT_LIFT
+from kbgrasp.sim.execution import Simulation, StageFailure
+from kbgrasp.sim.scene import BOARD_DROP, CUT_LIFT
 
 EXTRACT_HEIGHT = 0.03  # [m]
 EXTRACT_TIME = 0.8  # [s]

@@ -1,4 +1,4 @@
-"""Tables and figures of an evaluation (:func:`kbgrasp.evaluation.evaluate`) and of a replay run.
+"""Tables and figures of an evaluation (:func:`kbgrasp.evaluation.experiments.evaluate`) and of a replay run.
 
 Markdown tables (:func:`evaluation_tables`) serve ``kbgrasp evaluate`` and the demo's
 ``report.md``; the PNG plots (matplotlib, Agg backend, no display) serve the report.
@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from kbgrasp.evaluation import METHODS, rate_of
+from kbgrasp.evaluation.experiments import METHODS, rate_of
 
 GROUP_TITLES = {"comparison": "Baselines on the same trials", "generalization": "Generalization",
                 "robustness": "Robustness", "learning curve": "Learning-curve runs (with updates)"}
@@ -247,7 +247,7 @@ def write_report(out: Path, info: dict[str, Any], media: dict[str, Any]) -> Path
     """``out/report.md`` from ``out/replay.json``, ``out/evaluation/evaluation.json`` and the media."""
     import json
 
-    from kbgrasp.evaluation import OURS, summarize
+    from kbgrasp.evaluation.experiments import OURS, summarize
 
     img = out / "img"
     img.mkdir(exist_ok=True)

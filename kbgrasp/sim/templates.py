@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from kbgrasp.grasp import Grasp, quat_from_axes
-from kbgrasp.knife_geometry import KnifeGeometry
+from kbgrasp.sim.grasp import Grasp, quat_from_axes
+from kbgrasp.knife.geometry import KnifeGeometry
 
 # Hand geometry the templates depend on (models/barrett_hand.xml).
 FINGER_HALF_SPAN = 0.025  # [m] F1/F2 sit this far either side of the palm centre along hand x

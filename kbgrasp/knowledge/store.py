@@ -278,7 +278,7 @@ class KnowledgeBase:
         return {key: SlotStatus(bool(s), int(a), int(m), int(seed)) for key, s, a, m, seed in rows}
 
     def record_slot(self, outcome: Any, max_attempts: int) -> None:
-        """Write a finished :class:`kbgrasp.collection.SlotOutcome` in one transaction.
+        """Write a finished :class:`kbgrasp.knowledge.collection.SlotOutcome` in one transaction.
 
         A slot already present (a retry with a higher attempt cap) is replaced whole.
         """

@@ -1,7 +1,7 @@
 """Collect task-oriented grasp candidates: sample grasps for a (knife, yaw, task) slot and
 execute them until one succeeds (Section VI-B of the paper: one candidate per slot).
 
-The sampler draws around the task's template grasp (:mod:`kbgrasp.grasp_templates`);
+The sampler draws around the task's template grasp (:mod:`kbgrasp.sim.templates`);
 every number comes from a generator seeded by (seed, slot), so a slot's attempts do not
 depend on which worker runs it or in what order (docs/collection.md states the
 distribution). A successful attempt becomes a candidate psi = (T, D, O, G): the task
@@ -17,11 +17,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from kbgrasp import grasp_templates as templates
-from kbgrasp import protocols
-from kbgrasp.execution import TrialLog, TrialResult, execute
-from kbgrasp.grasp import Grasp
-from kbgrasp.grasp_templates import (
+from kbgrasp.sim import templates
+from kbgrasp.sim import protocols
+from kbgrasp.sim.execution import TrialLog, TrialResult, execute
+from kbgrasp.sim.grasp import Grasp
+from kbgrasp.sim.templates import (
     pinch_depth,
     pinch_x_range,
     robot_facing_side,
@@ -29,9 +29,9 @@ from kbgrasp.grasp_templates import (
     top_pinch,
     wrap_x_range,
 )
-from kbgrasp.knife import KnifeDims
+from kbgrasp.knife.dims import KnifeDims
 from kbgrasp.psi import PSI_WIDTH, task_code, yaw_quat
-from kbgrasp.scene import KnifePlacement, SceneConfig, build_scene
+from kbgrasp.sim.scene import KnifePlacement, SceneConfig, build_scene
 from kbgrasp.tasks import Task
 
 DEFAULT_MAX_ATTEMPTS = 10

@@ -18,7 +18,7 @@ import mink
 import mujoco
 import numpy as np
 
-from kbgrasp.robot import PALM_SITE, arm_qpos_adr, wam_bhand_spec
+from kbgrasp.robot.spec import PALM_SITE, arm_qpos_adr, wam_bhand_spec
 
 POSITION_TOL = 5e-4  # [m]
 ORIENTATION_TOL = 5e-3  # [rad]

@@ -1,6 +1,6 @@
 """MP4 videos of trials, rendered offscreen (``MUJOCO_GL=egl``, no display needed).
 
-A trial's :class:`~kbgrasp.execution.TrialLog` holds the full qpos of every control update;
+A trial's :class:`~kbgrasp.sim.execution.TrialLog` holds the full qpos of every control update;
 the video replays them through ``mj_forward`` on the trial's scene and renders each frame
 with MuJoCo's renderer from a camera that follows the palm and the knife. PyAV writes
 the H.264 stream (it ships its own FFmpeg, so no system codec is needed).
@@ -14,10 +14,10 @@ import av
 import mujoco
 import numpy as np
 
-from kbgrasp.execution import TrialLog
-from kbgrasp.robot import PALM_SITE
-from kbgrasp.grasp_templates import robot_facing_side
-from kbgrasp.scene import BOARD_GEOM, KNIFE_BODY, Scene
+from kbgrasp.sim.execution import TrialLog
+from kbgrasp.robot.spec import PALM_SITE
+from kbgrasp.sim.templates import robot_facing_side
+from kbgrasp.sim.scene import BOARD_GEOM, KNIFE_BODY, Scene
 
 DEFAULT_SIZE = (480, 360)  # [px] width, height
 DEFAULT_FPS = 25

@@ -7,7 +7,7 @@ import warnings
 from dataclasses import asdict, dataclass
 
 from kbgrasp.errors import UserError
-from kbgrasp.knowledge_base import KnowledgeBase
+from kbgrasp.knowledge.store import KnowledgeBase
 from kbgrasp.som import Codebook, GrowthCapWarning, LayeredNetwork
 
 DEFAULT_NAME = "som"

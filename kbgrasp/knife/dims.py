@@ -3,7 +3,7 @@
 A knife is known to the method only by its bounding box (Section II of the paper):
 length along the blade, width from edge to spine, thickness across the handle, in cm
 as in Tables III and IV. The geometry built from these numbers lives in
-:mod:`kbgrasp.knife_geometry`.
+:mod:`kbgrasp.knife.geometry`.
 """
 
 from __future__ import annotations

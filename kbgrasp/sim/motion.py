@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kbgrasp.ik import PalmIK
+from kbgrasp.sim.ik import PalmIK
 
 
 def min_jerk(s: np.ndarray | float) -> np.ndarray:

@@ -1,13 +1,13 @@
 """Measure the codebook on novel knives: baselines, generalization, robustness, learning curve.
 
 One run (:func:`evaluate`) executes every experiment of issue 5 through the replay
-machinery (:func:`kbgrasp.replay.replay` for the runs that learn,
-:func:`kbgrasp.replay.execute_grasp` for the rest), so every method gets the identical
+machinery (:func:`kbgrasp.planner.replay.replay` for the runs that learn,
+:func:`kbgrasp.planner.replay.execute_grasp` for the rest), so every method gets the identical
 execution and task tests and differs only in the grasp it selects:
 
 * **comparison** on the Table IV knives x the 36 training yaws x both tasks: the nearest
   raw candidate, k-means and k-medoids codebooks of our size, a random candidate of the
-  task (:mod:`kbgrasp.baselines`), our codebook without updates and with updates;
+  task (:mod:`kbgrasp.planner.baselines`), our codebook without updates and with updates;
 * **generalization** (our codebook, no updates): off-grid yaws (5, 15, ..., 355) on the
   same knives; random knives inside the training box (Table III's dims) and up to
   ``margin`` beyond it, a few random yaws each;
@@ -39,14 +39,14 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm import tqdm
 
-from kbgrasp import baselines
+from kbgrasp.planner import baselines
 from kbgrasp.errors import UserError
-from kbgrasp.execution import TrialResult
-from kbgrasp.knife import NOVEL_KNIVES, PRESETS, TRAINING_KNIVES, KnifeDims, knife_label
-from kbgrasp.knife_geometry import build_knife
-from kbgrasp.knowledge_base import KnowledgeBase
-from kbgrasp.replay import ROUND_SIZE, Query, ReplayTrial, execute_grasp, learn_in_memory, replay, select
-from kbgrasp.scene import SceneConfig
+from kbgrasp.sim.execution import TrialResult
+from kbgrasp.knife.dims import NOVEL_KNIVES, PRESETS, TRAINING_KNIVES, KnifeDims, knife_label
+from kbgrasp.knife.geometry import build_knife
+from kbgrasp.knowledge.store import KnowledgeBase
+from kbgrasp.planner.replay import ROUND_SIZE, Query, ReplayTrial, execute_grasp, learn_in_memory, replay, select
+from kbgrasp.sim.scene import SceneConfig
 from kbgrasp.som import Codebook, GrowthCapWarning
 from kbgrasp.tasks import Task
 
@@ -308,7 +308,7 @@ def guarded_execute(job: tuple) -> ReplayTrial:
 
 
 class GuardedExecutor(Executor):
-    """What :func:`kbgrasp.replay.replay` maps over its jobs (execute_grasp's arguments) runs
+    """What :func:`kbgrasp.planner.replay.replay` maps over its jobs (execute_grasp's arguments) runs
     as :func:`guarded_execute` on ``inner`` (None: in this process)."""
 
     def __init__(self, inner: Executor | None) -> None:

@@ -1,7 +1,7 @@
 """A procedural knife as a MuJoCo model piece (MjSpec) that a scene attaches.
 
 :func:`knife_spec` makes a spec with one free body (``knife`` by default) whose frame is the
-knife frame of :mod:`kbgrasp.knife_geometry` (origin at the bbox centre, +x to the tip,
+knife frame of :mod:`kbgrasp.knife.geometry` (origin at the bbox centre, +x to the tip,
 +z edge to spine). It holds:
 
 * geom ``visual``: the watertight visual mesh, group 2, contype = conaffinity = 0;
@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import mujoco
 
-from kbgrasp.knife_geometry import KnifeGeometry
+from kbgrasp.knife.geometry import KnifeGeometry
 
 VISUAL_GROUP = 2
 COLLISION_GROUP = 3

@@ -6,7 +6,7 @@ G = (finger initial inner angles (3) [rad], finger closing speeds (3) [rad/s],
 
 The palm pose is that of the hand's ``palm`` site (centre of the palm face; +z is the
 approach direction, +y points to F3) expressed in the knife frame of
-:mod:`kbgrasp.knife_geometry` (origin at the bounding-box centre, +x to the tip, +z to
+:mod:`kbgrasp.knife.geometry` (origin at the bounding-box centre, +x to the tip, +z to
 the spine). Because it is relative to the knife, a grasp transfers across yaws: the
 same G grasps the knife at any yaw. Fingers are listed F1, F2, F3; the spread is 0 for
 every grasp here (F1 and F2 side by side, opposite F3).

@@ -1,6 +1,6 @@
 """Procedural kitchen knife built from its bounding box: visual mesh, mass, collision pieces.
 
-The method knows a knife only by its bounding box (:class:`kbgrasp.knife.KnifeDims`);
+The method knows a knife only by its bounding box (:class:`kbgrasp.knife.dims.KnifeDims`);
 this module turns that box into a knife the simulator can hold: a thin steel blade with a
 straight spine and an edge that runs straight from the heel and then curves up to the tip,
 a small steel bolster, and a handle that is the thickest part. Proportions are module
@@ -32,7 +32,7 @@ import numpy as np
 import shapely.geometry
 import trimesh
 
-from kbgrasp.knife import KnifeDims
+from kbgrasp.knife.dims import KnifeDims
 
 # Materials [kg/m^3]: stainless steel for blade and bolster; the handle is a polymer
 # (POM 1410, pakkawood ~1300, hardwood 700-900), taken as 1300.

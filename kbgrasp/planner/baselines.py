@@ -1,6 +1,6 @@
 """Baseline grasp selectors to compare the codebook with (issue 5, "Baselines on the same trials").
 
-Each selector has what :func:`kbgrasp.replay.replay` uses of a codebook: ``select(task,
+Each selector has what :func:`kbgrasp.planner.replay.replay` uses of a codebook: ``select(task,
 dims_cm, quat) -> int`` and ``grasps`` (J, 16), so every method runs through the same
 selection call, execution and task tests.
 
@@ -27,7 +27,7 @@ import numpy as np
 from sklearn.cluster import KMeans
 
 from kbgrasp import psi as layout
-from kbgrasp.knowledge_base import CandidateTable
+from kbgrasp.knowledge.store import CandidateTable
 from kbgrasp.som import Codebook
 from kbgrasp.tasks import Task
 

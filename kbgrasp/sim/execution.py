@@ -6,8 +6,8 @@ A trial runs these stages (each can fail with a reason):
    approach; the arm starts there at rest with the fingers preshaped.
 2. ``approach``: the palm moves straight to the grasp pose.
 3. ``close``: each finger closes at its speed until its strain gauge reaches its target or
-   it stalls (:class:`kbgrasp.hand.BarrettHandController`), then the grip settles.
-4. the protocol's stages (:mod:`kbgrasp.protocols`): lift out of the foam, carry, hold, cut...
+   it stalls (:class:`kbgrasp.robot.hand.BarrettHandController`), then the grip settles.
+4. the protocol's stages (:mod:`kbgrasp.sim.protocols`): lift out of the foam, carry, hold, cut...
 
 The knife's pose in the palm frame is taken as the reference when the lift starts; the
 protocols judge slip against it. A simulation fault (NaN, MuJoCo's instability warnings)
@@ -22,12 +22,12 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from kbgrasp.grasp import Grasp, pose_in_frame, rotation_angle
-from kbgrasp.hand import BarrettHandController, FingerState
-from kbgrasp.ik import PalmIK
-from kbgrasp.motion import JointPath, PathError, straight_path
-from kbgrasp.robot import HAND_PREFIX, PALM_SITE, arm_actuator_ids, arm_qpos_adr
-from kbgrasp.scene import BOARD_GEOM, KNIFE_BODY, Scene
+from kbgrasp.sim.grasp import Grasp, pose_in_frame, rotation_angle
+from kbgrasp.robot.hand import BarrettHandController, FingerState
+from kbgrasp.sim.ik import PalmIK
+from kbgrasp.sim.motion import JointPath, PathError, straight_path
+from kbgrasp.robot.spec import HAND_PREFIX, PALM_SITE, arm_actuator_ids, arm_qpos_adr
+from kbgrasp.sim.scene import BOARD_GEOM, KNIFE_BODY, Scene
 
 CONTROL_STEPS = 10  # physics steps per arm control update (20 ms at 2 ms)
 SETTLE_TIME = 0.2  # [s] at the pre-grasp pose
@@ -304,7 +304,7 @@ class Simulation:
 
 def execute(scene: Scene, grasp: Grasp, protocol, approach_distance: float = 0.08,
             log: TrialLog | None = None) -> TrialResult:
-    """Run ``grasp`` on the scene's knife, then ``protocol(sim)`` (see :mod:`kbgrasp.protocols`)."""
+    """Run ``grasp`` on the scene's knife, then ``protocol(sim)`` (see :mod:`kbgrasp.sim.protocols`)."""
     wall_start = time.perf_counter()
     sim = Simulation(scene, log)
     measured = None

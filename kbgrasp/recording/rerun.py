@@ -34,9 +34,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 import trimesh
 
-from kbgrasp.execution import TrialLog, TrialResult
-from kbgrasp.robot import ARM_JOINTS, HAND_PREFIX, arm_qpos_adr
-from kbgrasp.scene import Scene
+from kbgrasp.sim.execution import TrialLog, TrialResult
+from kbgrasp.robot.spec import ARM_JOINTS, HAND_PREFIX, arm_qpos_adr
+from kbgrasp.sim.scene import Scene
 
 APP_ID = "kbgrasp"
 

@@ -1,8 +1,8 @@
 """Smoke grasps: one scripted grasp per task, lifted 15 cm out of the foam and held 3 s.
 
 They check that the simulated hand truly holds a knife: the top pinch of the blade for
-delivery and the side wrap of the handle for tool use (:mod:`kbgrasp.grasp_templates`
-with their default parameters), judged by :func:`kbgrasp.protocols.smoke`.
+delivery and the side wrap of the handle for tool use (:mod:`kbgrasp.sim.templates`
+with their default parameters), judged by :func:`kbgrasp.sim.protocols.smoke`.
 """
 
 from __future__ import annotations
@@ -10,12 +10,12 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
-from kbgrasp import protocols
-from kbgrasp.execution import TrialResult, execute
-from kbgrasp.grasp import Grasp
-from kbgrasp.grasp_templates import robot_facing_side, side_wrap, top_pinch
-from kbgrasp.knife import KnifeDims
-from kbgrasp.scene import KnifePlacement, SceneConfig, build_scene
+from kbgrasp.sim import protocols
+from kbgrasp.sim.execution import TrialResult, execute
+from kbgrasp.sim.grasp import Grasp
+from kbgrasp.sim.templates import robot_facing_side, side_wrap, top_pinch
+from kbgrasp.knife.dims import KnifeDims
+from kbgrasp.sim.scene import KnifePlacement, SceneConfig, build_scene
 from kbgrasp.tasks import Task
 
 DEFAULT_KNIVES = ("train-1", "train-3", "train-6")

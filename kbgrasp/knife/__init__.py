@@ -1,0 +1,1 @@
+"""Knives from their bounding box."""

@@ -1,0 +1,1 @@
+"""The knowledge base: collection and the SQLite store."""

@@ -1,0 +1,1 @@
+"""Codebook build, eq-13 selection, replay with updates, baselines."""

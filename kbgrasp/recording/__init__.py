@@ -1,0 +1,1 @@
+"""Rerun logs and MP4 videos."""

@@ -1,0 +1,1 @@
+"""The simulated trial: scene, grasp, IK, execution, task tests."""

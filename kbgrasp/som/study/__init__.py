@@ -1,0 +1,1 @@
+"""The paper's 2-D simulation study (Figs. 4, 5)."""
