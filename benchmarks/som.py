@@ -84,17 +84,17 @@ def bench_network() -> dict:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", GrowthCapWarning)
         t = time.perf_counter()
-        net = LayeredNetwork().fit(K)
+        net = LayeredNetwork(psi.LAYOUT).fit(K)
         res["build_432_s"] = time.perf_counter() - t
         res["codes_432"] = net.n_codes_
         readings = {"log base e": {"log_base": np.e}, "log base 10": {"log_base": 10.0},
                     "sentence order (D 0.5/0.25, O 3/2)": {"dims_delta": (0.5, 0.25), "quat_delta": (3.0, 2.0)},
                     "O and G swapped (O 0.15/0.1, G 3/2)": {"quat_delta": (0.15, 0.1), "grasp_delta": (3.0, 2.0)}}
-        res["codes_432_other_readings"] = {k: LayeredNetwork(**v).fit(K).n_codes_ for k, v in readings.items()}
+        res["codes_432_other_readings"] = {k: LayeredNetwork(psi.LAYOUT, **v).fit(K).n_codes_ for k, v in readings.items()}
         n_trials = -(-100_000 // len(K))
         big = knife_like(n_trials=n_trials, seed=0)[np.random.default_rng(0).permutation(n_trials * len(K))[:100_000]]
         t = time.perf_counter()
-        big_net = LayeredNetwork().fit(big)
+        big_net = LayeredNetwork(psi.LAYOUT).fit(big)
         res["build_100k_s"] = time.perf_counter() - t
         res["codes_100k"] = big_net.n_codes_
     res["growth_warnings"] = len(caught)

@@ -5,7 +5,8 @@
   leading 0 carries no information, so we drop it (docs/paper-notes.md).
 - psi^D: bounding-box dims (length, width, thickness) [cm].
 - psi^O: knife orientation in the robot base frame, unit quaternion (w, x, y, z),
-  sign chosen so that w >= 0 (q and -q are the same rotation; see :func:`canonical_quat`).
+  sign chosen so that w >= 0 (q and -q are the same rotation; see :func:`canonical_quat`,
+  which lives in :mod:`kbgrasp.som.layout` with the network's view of this layout, LAYOUT).
 - psi^G: 16 grasp numbers: finger initial joint positions (3) [rad], finger closing
   velocities (3) [rad/s], hand position (3) [m] and orientation (4, w x y z) relative to
   the knife's bounding-box centre in the knife frame, strain-gauge targets (3) [N m].
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from kbgrasp.som.layout import PsiLayout, canonical_quat
 from kbgrasp.tasks import Task
 
 TASK_BITS = 1
@@ -39,24 +41,12 @@ GRASP_FIELDS = (
     "f1_sg", "f2_sg", "f3_sg",                 # strain-gauge targets [N m]
 )
 assert len(GRASP_FIELDS) == GRASP_WIDTH
+HAND_QUAT_IN_G = slice(GRASP_FIELDS.index("hand_qw"), GRASP_FIELDS.index("hand_qz") + 1)
 
-
-def canonical_quat(q: np.ndarray) -> np.ndarray:
-    """Unit quaternion(s) (w, x, y, z) on the w >= 0 hemisphere.
-
-    Ties at w = 0 are broken by the first non-zero of (x, y, z) being positive, so
-    that every rotation has exactly one canonical form.
-    """
-    q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    flip = q[..., 0] < 0
-    tie = np.isclose(q[..., 0], 0.0)
-    if np.any(tie):
-        rest = q[..., 1:]
-        first = np.take_along_axis(rest, np.argmax(np.abs(rest) > 1e-12, axis=-1)[..., None], axis=-1)[..., 0]
-        flip = np.where(tie, first < 0, flip)
-    # + 0.0 turns -0.0 into 0.0, so equal rotations are equal bytes in an export.
-    return np.where(flip[..., None], -q, q) + 0.0
+# The layout the network and the codebook (kbgrasp.som) are given: they import nothing of
+# kbgrasp, so the columns and the task bits of each task name come from here.
+LAYOUT = PsiLayout(SLICE_T, SLICE_D, SLICE_O, SLICE_G, HAND_QUAT_IN_G,
+                   tuple((task.value, bits) for task, bits in TASK_CODES.items()))
 
 
 def yaw_quat(yaw_deg: float) -> np.ndarray:

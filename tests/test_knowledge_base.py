@@ -2,6 +2,8 @@
 
 import hashlib
 import sqlite3
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -20,6 +22,7 @@ from kbgrasp.knowledge.store import (
     export,
     npz_bytes,
     read_csv,
+    versions,
 )
 from kbgrasp.som import LayeredNetwork
 from kbgrasp.som.study.datasets import knife_like
@@ -224,8 +227,8 @@ def test_concurrent_reader_sees_committed_slots(kb_path):
 
 def test_codebooks_save_and_load_the_latest(tmp_path):
     X = knife_like(seed=0)[::8]
-    first = LayeredNetwork().fit(X).codebook_
-    second = LayeredNetwork().fit(X[::2]).codebook_
+    first = LayeredNetwork(psi_layout.LAYOUT).fit(X).codebook_
+    second = LayeredNetwork(psi_layout.LAYOUT).fit(X[::2]).codebook_
     with KnowledgeBase.open(tmp_path / "kb.sqlite", create=True) as kb:
         kb.save_codebook("knives", first, {"n": int(X.shape[0])})
         kb.save_codebook("knives", second, {"n": int(X[::2].shape[0])})
@@ -237,5 +240,18 @@ def test_codebooks_save_and_load_the_latest(tmp_path):
         assert book.codes.tobytes() == second.codes.tobytes() and book.X.tobytes() == second.X.tobytes()
         latest, _ = kb.load_codebook()
         assert latest.codes.tobytes() == first.codes.tobytes()  # "other" was saved last
+        assert latest.layout == psi_layout.LAYOUT  # the store passes the layout in: tasks by name
+        q = psi_layout.yaw_quat(30.0)
+        for task in Task:
+            assert latest.select(task, (29.5, 3.4, 1.7), q) == first.select(psi_layout.task_code(task), (29.5, 3.4, 1.7), q)
         with pytest.raises(UserError, match="no codebook named 'missing'"):
             kb.load_codebook("missing")
+
+
+def test_the_store_imports_no_simulator():
+    code = "import sys, kbgrasp.knowledge.store; print('mujoco' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+    import mujoco
+
+    assert versions()["mujoco_version"] == mujoco.__version__  # read from the installed distribution

@@ -1,11 +1,14 @@
 """The four-layer network: structure, selection (eq 13), update, storage, bad input."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 from kbgrasp import psi
-from kbgrasp.som import SCHEMA, Codebook, LayeredNetwork
-from kbgrasp.som.study.datasets import TABLE_III_DIMS_CM, knife_like
+from kbgrasp.som import SCHEMA, Codebook, LayeredNetwork, PsiLayout
+from kbgrasp.som.study.datasets import KNIFE_LAYOUT, TABLE_III_DIMS_CM, knife_like
 from kbgrasp.tasks import Task
 
 
@@ -16,7 +19,7 @@ def knife():
 
 @pytest.fixture(scope="module")
 def network(knife):
-    return LayeredNetwork().fit(knife)
+    return LayeredNetwork(psi.LAYOUT).fit(knife)
 
 
 def test_structure_of_the_432_set(knife, network):
@@ -34,7 +37,7 @@ def test_structure_of_the_432_set(knife, network):
 
 
 def test_same_data_same_codebook_bit_for_bit(knife, network):
-    again = LayeredNetwork().fit(knife).codebook_
+    again = LayeredNetwork(psi.LAYOUT).fit(knife).codebook_
     assert again.codes.tobytes() == network.codebook_.codes.tobytes()
 
 
@@ -78,12 +81,59 @@ def test_save_load_round_trip(tmp_path, network):
     cb = network.codebook_
     path = tmp_path / "codebook.npz"
     cb.save(path)
-    back = Codebook.load(path)
+    back = Codebook.load(path, psi.LAYOUT)
     assert back.codes.tobytes() == cb.codes.tobytes() and back.X.tobytes() == cb.X.tobytes()
     assert np.array_equal(back.code_of_row, cb.code_of_row)
+    assert back.to_bytes() == cb.to_bytes()  # the layout is not stored: the format is as it was
     assert Codebook.from_dict(cb.to_dict()).codes.tobytes() == cb.codes.tobytes()
-    assert Codebook.from_bytes(cb.to_bytes()).select(Task.DELIVERY, (25, 2.5, 1.6), psi.yaw_quat(90)) == \
+    assert Codebook.from_bytes(cb.to_bytes(), psi.LAYOUT).select(Task.DELIVERY, (25, 2.5, 1.6), psi.yaw_quat(90)) == \
         cb.select(Task.DELIVERY, (25, 2.5, 1.6), psi.yaw_quat(90))
+
+
+def test_a_codebook_loaded_without_a_layout_selects_by_bits_only(network):
+    cb = network.codebook_
+    bare = Codebook.from_bytes(cb.to_bytes())
+    assert bare.layout is None
+    q = psi.yaw_quat(40.0)
+    for task in Task:
+        assert bare.select(psi.task_code(task), (29.6, 5.1, 2.1), q) == cb.select(task, (29.6, 5.1, 2.1), q)
+        with pytest.raises(ValueError, match="needs a PsiLayout"):
+            bare.select(task, (29.6, 5.1, 2.1), q)
+    with pytest.raises(ValueError, match="unknown task 'juggling'"):
+        cb.select("juggling", (29.6, 5.1, 2.1), q)
+
+
+def test_a_layout_with_other_columns_is_refused(network):
+    two_bits = PsiLayout(slice(0, 2), slice(2, 5), slice(5, 9), slice(9, 25), slice(9, 13))
+    with pytest.raises(ValueError, match="not the codebook's"):
+        Codebook.from_bytes(network.codebook_.to_bytes(), two_bits)
+
+
+def test_the_layouts_agree():
+    assert KNIFE_LAYOUT == psi.LAYOUT
+    assert psi.LAYOUT.width == psi.PSI_WIDTH
+    assert psi.GRASP_FIELDS[psi.LAYOUT.hand_quat] == ("hand_qw", "hand_qx", "hand_qy", "hand_qz")
+    for task in Task:
+        assert psi.LAYOUT.task_bits(task).tobytes() == psi.task_code(task).tobytes()
+        assert psi.LAYOUT.task_bits(task.value).tobytes() == psi.task_code(task).tobytes()
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"orientation": slice(5, 9)}, "O columns"), ({"hand_quat": slice(14, 18)}, "hand_quat"),
+    ({"task_codes": {"delivery": (0.0, 1.0)}}, "1 bit"), ({"task_codes": {"delivery": (0.5,)}}, "0 or 1"),
+])
+def test_bad_layouts(kwargs, words):
+    base = {"task": slice(0, 1), "dims": slice(1, 4), "orientation": slice(4, 8), "grasp": slice(8, 24),
+            "hand_quat": slice(9, 13)}
+    with pytest.raises(ValueError, match=words):
+        PsiLayout(**{**base, **kwargs})
+
+
+def test_som_imports_nothing_else_of_kbgrasp():
+    code = ("import sys, kbgrasp.som, kbgrasp.som.study.datasets, kbgrasp.som.study.study, kbgrasp.som.study.figures;"
+            "print(sorted(m for m in sys.modules if m.startswith('kbgrasp') and not m.startswith('kbgrasp.som')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "['kbgrasp']"  # the parent package only
 
 
 def test_other_schema_is_refused(tmp_path, network):
@@ -100,7 +150,7 @@ def test_other_schema_is_refused(tmp_path, network):
 
 
 def test_update_touches_only_the_affected_branch(knife):
-    cb = LayeredNetwork().fit(knife).codebook_
+    cb = LayeredNetwork(psi.LAYOUT).fit(knife).codebook_
     other = cb.roots[0]  # delivery branch
     before = {id(d): d for d in cb.roots[1].children}
     cand = knife[300].copy()  # a tool-use candidate: same knife, a new execution
@@ -114,7 +164,7 @@ def test_update_touches_only_the_affected_branch(knife):
 
 
 def test_update_with_a_similar_novel_knife_joins_its_generalized_model(knife):
-    cb = LayeredNetwork().fit(knife).codebook_
+    cb = LayeredNetwork(psi.LAYOUT).fit(knife).codebook_
     n_dims = len(cb.roots[0].children)
     cand = knife[0].copy()
     cand[psi.SLICE_D] = (21.1, 3.4, 1.5)  # Table IV novel knife 3: 1.4 cm from training knife 6
@@ -124,7 +174,7 @@ def test_update_with_a_similar_novel_knife_joins_its_generalized_model(knife):
 
 
 def test_update_with_a_far_knife_grows_a_dims_neuron(knife):
-    cb = LayeredNetwork().fit(knife).codebook_
+    cb = LayeredNetwork(psi.LAYOUT).fit(knife).codebook_
     n_dims = len(cb.roots[0].children)
     cand = knife[0].copy()
     cand[psi.SLICE_D] = (40.0, 12.0, 3.5)  # a cleaver, far from every training knife
@@ -137,14 +187,13 @@ def test_update_with_a_far_knife_grows_a_dims_neuron(knife):
 def test_any_task_width(knife):
     # two task bits, as Section VI-B writes the tasks: (0,0) and (0,1)
     X = np.column_stack([np.zeros(len(knife)), knife])
-    net = LayeredNetwork(task_slice=slice(0, 2), dims_slice=slice(2, 5), quat_slice=slice(5, 9),
-                         grasp_slice=slice(9, 25)).fit(X)
-    one_bit = LayeredNetwork().fit(knife)
+    net = LayeredNetwork(PsiLayout(slice(0, 2), slice(2, 5), slice(5, 9), slice(9, 25), slice(9, 13))).fit(X)
+    one_bit = LayeredNetwork(psi.LAYOUT).fit(knife)
     assert net.n_codes_ == one_bit.n_codes_
     assert np.array_equal(net.codebook_.codes[:, 1:], one_bit.codebook_.codes)
     j = net.codebook_.select([0, 1], (29.6, 8.4, 2.8), psi.yaw_quat(0))
     assert net.codebook_.codes[j, :2].tolist() == [0.0, 1.0]
-    with pytest.raises(ValueError, match="needs the psi task layout"):
+    with pytest.raises(ValueError, match="names no tasks"):
         net.codebook_.select(Task.DELIVERY, (29.6, 8.4, 2.8), psi.yaw_quat(0))
 
 
@@ -156,17 +205,19 @@ def test_any_task_width(knife):
 ])
 def test_bad_candidates(knife, change, words):
     with pytest.raises(ValueError, match=words):
-        LayeredNetwork().fit(change(knife[:20]))
+        LayeredNetwork(psi.LAYOUT).fit(change(knife[:20]))
 
 
 @pytest.mark.parametrize("kwargs, words", [
     ({"dims_delta": (0.0, 0.1)}, "delta_max"), ({"grasp_delta": (1.0, -1.0)}, "delta_min"),
     ({"sigma_k": (1.0, 0.0, 1.0)}, r"sigma_k\[layer 3\]"), ({"sigma_h0": (1.0, 1.0)}, "one value or three"),
-    ({"quat_slice": slice(5, 9)}, "O columns"), ({"log_base": 1.0}, "log_base"),
+    ({"log_base": 1.0}, "log_base"),
 ])
 def test_bad_parameters(knife, kwargs, words):
     with pytest.raises(ValueError, match=words):
-        LayeredNetwork(**kwargs).fit(knife[:20])
+        LayeredNetwork(psi.LAYOUT, **kwargs).fit(knife[:20])
+    with pytest.raises(TypeError, match="PsiLayout"):
+        LayeredNetwork(psi.SLICE_T).fit(knife[:20])
 
 
 def test_select_rejects_bad_queries(network):

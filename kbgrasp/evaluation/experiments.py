@@ -246,7 +246,7 @@ def plan(codebook: Codebook, table: Any, sizes: Sizes, seed: int) -> list[Experi
     per_task = baselines.codes_per_task(codebook)
 
     def fresh() -> Codebook:  # an in-memory copy per run
-        return Codebook.from_bytes(codebook.to_bytes())
+        return Codebook.from_bytes(codebook.to_bytes(), codebook.layout)
 
     def solver(**settings: Any) -> SceneConfig:  # its knife and yaw are replaced by the query's
         return SceneConfig(sizes.knives[0], **settings)

@@ -41,6 +41,7 @@ import time
 import zipfile
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
+from importlib import metadata
 from pathlib import Path
 from typing import Any, Self, TypeVar
 
@@ -48,7 +49,7 @@ import numpy as np
 
 from kbgrasp import __version__
 from kbgrasp.errors import UserError
-from kbgrasp.psi import GRASP_FIELDS, PSI_WIDTH, TASK_BITS
+from kbgrasp.psi import GRASP_FIELDS, LAYOUT, PSI_WIDTH, TASK_BITS
 
 T = TypeVar("T")
 
@@ -141,10 +142,8 @@ def _now() -> str:
 
 
 def versions() -> dict[str, str]:
-    """The versions a slot row records."""
-    import mujoco
-
-    return {"kbgrasp_version": __version__, "mujoco_version": mujoco.__version__,
+    """The versions a slot row records (MuJoCo's from its installed distribution: no simulator import)."""
+    return {"kbgrasp_version": __version__, "mujoco_version": metadata.version("mujoco"),
             "python_version": platform.python_version()}
 
 
@@ -390,7 +389,7 @@ class KnowledgeBase:
         if schema != SCHEMA:
             raise UserError(f"codebook {stored_name!r} in {self.path} has schema {schema!r}; "
                             f"this kbgrasp reads {SCHEMA!r}")
-        return Codebook.from_bytes(bytes(data)), json.loads(parameters)
+        return Codebook.from_bytes(bytes(data), LAYOUT), json.loads(parameters)
 
     def update_codebook(self, name: str, apply: Callable[[Any], T], n_updates: int = 1) -> tuple[Any, T]:
         """Read-modify-write the latest codebook ``name`` in one ``BEGIN IMMEDIATE`` transaction.
@@ -416,7 +415,7 @@ class KnowledgeBase:
             previous, schema, data, parameters = row
             if schema != SCHEMA:
                 raise UserError(f"codebook {name!r} in {self.path} has schema {schema!r}; this kbgrasp reads {SCHEMA!r}")
-            codebook = Codebook.from_bytes(bytes(data))
+            codebook = Codebook.from_bytes(bytes(data), LAYOUT)
             result = apply(codebook)
             params = json.loads(parameters)
             params.update({"built": False, "updates": int(params.get("updates", 0)) + int(n_updates)})
@@ -439,7 +438,7 @@ class KnowledgeBase:
                 "SELECT data, parameters FROM codebooks WHERE name = ? ORDER BY id DESC", (name,)):
             params = json.loads(parameters)
             if params.get("built", False):
-                return Codebook.from_bytes(bytes(data)), params
+                return Codebook.from_bytes(bytes(data), LAYOUT), params
         raise UserError(f"{self.path} holds no built codebook named {name!r}; run kbgrasp build first")
 
     def codebook_names(self) -> list[str]:

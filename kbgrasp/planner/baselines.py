@@ -31,7 +31,7 @@ from kbgrasp.knowledge.store import CandidateTable
 from kbgrasp.som import Codebook
 from kbgrasp.tasks import Task
 
-HAND_QUAT = slice(layout.SLICE_G.start + 9, layout.SLICE_G.start + 13)  # G's hand orientation (w x y z)
+HAND_QUAT = layout.LAYOUT.hand_quat_columns  # G's hand orientation (w x y z)
 
 
 class FlatCodebook:

@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass
 
 from kbgrasp.errors import UserError
 from kbgrasp.knowledge.store import KnowledgeBase
+from kbgrasp.psi import LAYOUT
 from kbgrasp.som import Codebook, GrowthCapWarning, LayeredNetwork
 
 DEFAULT_NAME = "som"
@@ -25,7 +26,7 @@ class NetworkParameters:
     grasp_delta: tuple[float, float] = (0.15, 0.1)
 
     def network(self) -> LayeredNetwork:
-        return LayeredNetwork(n_iter=self.n_iter, sigma_h0=self.sigma_h0, sigma_k=self.sigma_k,
+        return LayeredNetwork(LAYOUT, n_iter=self.n_iter, sigma_h0=self.sigma_h0, sigma_k=self.sigma_k,
                               dims_delta=self.dims_delta, quat_delta=self.quat_delta, grasp_delta=self.grasp_delta)
 
 

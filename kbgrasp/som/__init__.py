@@ -7,6 +7,9 @@ Public names (see docs/paper-notes.md for the paper's ambiguities and our choice
 - :class:`GrowingSOM`: BLSOM with the auto-growing dynamics of Table II.
 - :class:`DensityGrowing`: the density-based baseline (our reconstruction of ref. [22]).
 - :class:`LayeredNetwork` and :class:`Codebook`: the four-layer network, eq-13 selection, update.
+- :class:`PsiLayout`: where T, D, O, G sit in a row, and the task bits of each task name;
+  the application gives one to the network and to every codebook it loads. This package
+  imports nothing of kbgrasp outside ``kbgrasp.som``.
 """
 
 from kbgrasp.som.blsom import BLSOM
@@ -14,6 +17,7 @@ from kbgrasp.som.codebook import SCHEMA, Codebook
 from kbgrasp.som.density import DensityGrowing
 from kbgrasp.som.growing import GrowingSOM, GrowthCapWarning, initial_count
 from kbgrasp.som.init import gaussian_kernel, init_gaussian_kernel, init_kaufman
+from kbgrasp.som.layout import PsiLayout
 from kbgrasp.som.metrics import adjusted_rand_index, quantization_error, regions_captured
 from kbgrasp.som.network import LayeredNetwork
 
@@ -25,6 +29,7 @@ __all__ = [
     "GrowingSOM",
     "GrowthCapWarning",
     "LayeredNetwork",
+    "PsiLayout",
     "adjusted_rand_index",
     "gaussian_kernel",
     "init_gaussian_kernel",

@@ -11,7 +11,8 @@ code of its task. The O term is sign-invariant, min(|q - o|, |q + o|) (q ~ -q).
 
 Storage. ``to_dict``/``from_dict`` give plain arrays plus JSON-able parameters (for the
 knowledge base); ``to_bytes``/``from_bytes`` and ``save``/``load`` an .npz of the same,
-bit-exact. Each carries ``SCHEMA``; any other schema is refused.
+bit-exact. Each carries ``SCHEMA``; any other schema is refused. The :class:`PsiLayout`
+(the task bits of each task name) is not stored: the loader passes it in again.
 """
 
 from __future__ import annotations
@@ -23,11 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from kbgrasp import psi
 from kbgrasp.som import checks
 from kbgrasp.som.distance import canonical_sign
 from kbgrasp.som.layers import LayerSpec, Node, TreeSpec, build, refit
-from kbgrasp.tasks import Task
+from kbgrasp.som.layout import PsiLayout
 
 SCHEMA = "kbgrasp.codebook/1"
 SELECT_CHUNK = 8192  # queries per block in select_batch
@@ -72,6 +72,17 @@ def validate_rows(X: object, tree: TreeSpec, width: int, name: str = "X") -> np.
     return A
 
 
+def _check_layout(layout: PsiLayout, tree: TreeSpec, width: int) -> None:
+    """The layout must name the tree's T, D, O, G columns and the rows' width."""
+    if not isinstance(layout, PsiLayout):
+        raise TypeError(f"layout must be a PsiLayout, got {type(layout).__name__}")
+    d, o, g = (layer.columns for layer in tree.layers)
+    if not layout.matches(tree.task, d, o, g) or layout.width != width:
+        raise ValueError(f"the layout's columns (T {layout.task}, D {layout.dims}, O {layout.orientation}, "
+                         f"G {layout.grasp}) are not the codebook's (T {tree.task}, D {d}, O {o}, G {g}; "
+                         f"{width} columns)")
+
+
 class Codebook:
     """Omega^c: the codes of a fitted :class:`~kbgrasp.som.network.LayeredNetwork`.
 
@@ -81,12 +92,16 @@ class Codebook:
     codes : (J^c, width) each code's connected neurons in psi's columns.
     grasps : (J^c, |G|) omega^G of each code, what is executed.
     code_of_row : (N,) the code each candidate belongs to.
+    layout : the :class:`PsiLayout` it was given (None: tasks are selected by their bits only).
     """
 
-    def __init__(self, X: np.ndarray, roots: list[Node], tree: TreeSpec) -> None:
+    def __init__(self, X: np.ndarray, roots: list[Node], tree: TreeSpec, layout: PsiLayout | None = None) -> None:
+        if layout is not None:
+            _check_layout(layout, tree, X.shape[1])
         self.X = X
         self.roots = roots
         self.tree = tree
+        self.layout = layout
         self._flatten()
 
     # -- structure -------------------------------------------------------------------
@@ -138,10 +153,10 @@ class Codebook:
 
     # -- selection (eq 13) -------------------------------------------------------------
     def _task_bits(self, task: object) -> np.ndarray:
-        if isinstance(task, (Task, str)):
-            if self.tree.task.stop - self.tree.task.start != psi.TASK_BITS:
-                raise ValueError("a Task name needs the psi task layout; give the task bits instead")
-            return psi.task_code(Task(task))
+        if isinstance(task, str):  # a task name (a str Enum is one too)
+            if self.layout is None:
+                raise ValueError("a task name needs a PsiLayout with task codes; give the task bits instead")
+            return self.layout.task_bits(task)
         bits = np.asarray(task, dtype=float).reshape(-1)
         if bits.size != self.tree.task.stop - self.tree.task.start:
             raise ValueError(f"task must have {self.tree.task.stop - self.tree.task.start} bit(s), got {bits.size}")
@@ -233,8 +248,12 @@ class Codebook:
         return out
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Codebook":
-        """Rebuild a codebook from :meth:`to_dict` output; refuses another schema."""
+    def from_dict(cls, d: dict, layout: PsiLayout | None = None) -> "Codebook":
+        """Rebuild a codebook from :meth:`to_dict` output; refuses another schema.
+
+        ``layout`` is the one it was built with (it is not stored); its columns must be the
+        stored ones.
+        """
         schema = d.get("schema")
         if schema != SCHEMA:
             raise ValueError(f"codebook schema {schema!r} is not supported (expected {SCHEMA!r})")
@@ -258,7 +277,7 @@ class Codebook:
                 nodes = layer
         except (KeyError, TypeError, IndexError) as exc:
             raise ValueError(f"codebook data is incomplete or malformed: {exc}") from None
-        return cls(X, nodes, tree)
+        return cls(X, nodes, tree, layout)
 
     def to_bytes(self) -> bytes:
         """The codebook as .npz bytes (no pickles), e.g. for a database BLOB."""
@@ -270,24 +289,24 @@ class Codebook:
         return buf.getvalue()
 
     @classmethod
-    def from_bytes(cls, data: bytes) -> "Codebook":
-        """Inverse of :meth:`to_bytes`."""
+    def from_bytes(cls, data: bytes, layout: PsiLayout | None = None) -> "Codebook":
+        """Inverse of :meth:`to_bytes`; ``layout`` as in :meth:`from_dict`."""
         try:
             with np.load(io.BytesIO(data), allow_pickle=False) as z:
                 d = {k: z[k] for k in z.files}
             meta = json.loads(str(d.pop("meta")))
         except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
             raise ValueError(f"not a codebook file: {exc}") from None
-        return cls.from_dict({**d, **meta})
+        return cls.from_dict({**d, **meta}, layout)
 
     def save(self, path: str | Path) -> None:
         """Write the codebook to ``path`` (.npz)."""
         Path(path).write_bytes(self.to_bytes())
 
     @classmethod
-    def load(cls, path: str | Path) -> "Codebook":
-        """Read a codebook written by :meth:`save`."""
+    def load(cls, path: str | Path, layout: PsiLayout | None = None) -> "Codebook":
+        """Read a codebook written by :meth:`save`; ``layout`` as in :meth:`from_dict`."""
         p = Path(path)
         if not p.is_file():
             raise ValueError(f"codebook file {str(p)!r} does not exist")
-        return cls.from_bytes(p.read_bytes())
+        return cls.from_bytes(p.read_bytes(), layout)

@@ -1,8 +1,8 @@
 """Density-based growing baseline: our reconstruction of the incremental CFS of ref. [22].
 
-The full text of Zhang et al. (IEEE TII 13(3), 2017) could not be found; this follows
-clustering_anchors.md §2.2, which rebuilt it from its abstract and follow-ups. It is a
-reconstruction, not the authors' code:
+The full text of Zhang et al. (IEEE TII 13(3), 2017) could not be found; this is rebuilt
+from its abstract and the follow-ups that describe it (docs/paper-notes.md, "Sources of the
+clustering figures"). It is a reconstruction, not the authors' code:
 
 1. The rows are split, in a seeded random order, into ``n_chunks`` chunks.
 2. Each chunk is clustered by CFS (Rodriguez & Laio 2014): cutoff d_c = the 2 % quantile

@@ -77,7 +77,8 @@ def neuron_sq_dist(W: np.ndarray, antipodal: bool = False) -> np.ndarray:
 def canonical_sign(V: np.ndarray) -> np.ndarray:
     """Rows of V flipped so that their first non-negligible component is positive.
 
-    For quaternions (w, x, y, z) this is the w >= 0 convention of :mod:`kbgrasp.psi`.
+    For quaternions (w, x, y, z) this is the w >= 0 convention of
+    :func:`kbgrasp.som.layout.canonical_quat`.
     """
     first = np.argmax(np.abs(V) > 1e-12, axis=1)
     lead = V[np.arange(V.shape[0]), first]

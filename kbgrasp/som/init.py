@@ -94,7 +94,7 @@ def init_gaussian_kernel(X: object, n_neurons: int, sigma_k: float) -> np.ndarra
 
 
 def init_kaufman(X: object, n_neurons: int) -> np.ndarray:
-    """Kaufman's initialization = the BUILD step of PAM (clustering_anchors.md §1).
+    """Kaufman's initialization = the BUILD step of PAM (docs/paper-notes.md, "Sources of the clustering figures").
 
     First the medoid (smallest sum of Euclidean distances to all rows); then, greedily, the
     row with the largest gain sum_j max(D_j - d_ij, 0), D_j being the distance from row j

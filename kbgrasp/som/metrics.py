@@ -1,4 +1,7 @@
-"""Clustering quality, one shared definition for every method (clustering_anchors.md §4)."""
+"""Clustering quality, one shared definition for every method.
+
+Where each definition comes from: docs/paper-notes.md, "Sources of the clustering figures".
+"""
 
 from __future__ import annotations
 

@@ -13,10 +13,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from kbgrasp import psi
 from kbgrasp.som import checks
 from kbgrasp.som.codebook import Codebook, validate_rows
 from kbgrasp.som.layers import LayerSpec, TreeSpec, build
+from kbgrasp.som.layout import PsiLayout
 
 PerLayer = float | Sequence[float]
 
@@ -29,23 +29,14 @@ def _per_layer(name: str, value: PerLayer, check) -> tuple:
     return tuple(check(f"{name}[layer {k + 2}]", v) for k, v in enumerate(values))
 
 
-def _check_slices(slices: Sequence[slice]) -> int:
-    """The T, D, O, G column slices must be contiguous, non-empty and in that order; returns the width."""
-    stop = 0
-    for name, s in zip("TDOG", slices):
-        if not isinstance(s, slice) or s.step not in (None, 1) or s.start != stop or s.stop <= s.start:
-            raise ValueError(f"the {name} columns must be a non-empty slice starting at column {stop}")
-        stop = s.stop
-    return stop
-
-
 class LayeredNetwork:
     """Builds the codebook Omega^c from grasp candidates psi = (T, D, O, G).
 
     Parameters
     ----------
-    task_slice, dims_slice, quat_slice, grasp_slice : slice
-        Columns of T, D, O, G; default the :mod:`kbgrasp.psi` layout (any task width works).
+    layout : PsiLayout
+        Columns of T, D, O, G (any task width works) and the task bits of each task name;
+        the fitted codebook keeps it.
     n_iter, sigma_h0, sigma_k : float or three values
         BLSOM epochs, sigma_h(0) and the Gaussian-kernel width for layers 2, 3, 4.
     dims_delta, quat_delta, grasp_delta : (delta_max, delta_min)
@@ -63,10 +54,7 @@ class LayeredNetwork:
 
     def __init__(
         self,
-        task_slice: slice = psi.SLICE_T,
-        dims_slice: slice = psi.SLICE_D,
-        quat_slice: slice = psi.SLICE_O,
-        grasp_slice: slice = psi.SLICE_G,
+        layout: PsiLayout,
         n_iter: int | Sequence[int] = 2,
         sigma_h0: PerLayer = 0.1,
         sigma_k: PerLayer = 1.0,
@@ -76,10 +64,7 @@ class LayeredNetwork:
         log_base: float = 2.0,
         max_steps: int = 1000,
     ) -> None:
-        self.task_slice = task_slice
-        self.dims_slice = dims_slice
-        self.quat_slice = quat_slice
-        self.grasp_slice = grasp_slice
+        self.layout = layout
         self.n_iter = n_iter
         self.sigma_h0 = sigma_h0
         self.sigma_k = sigma_k
@@ -91,14 +76,17 @@ class LayeredNetwork:
 
     def tree_spec(self) -> tuple[TreeSpec, int]:
         """The validated parameters as a TreeSpec, and the row width they imply."""
-        width = _check_slices([self.task_slice, self.dims_slice, self.quat_slice, self.grasp_slice])
+        layout = self.layout
+        if not isinstance(layout, PsiLayout):
+            raise TypeError(f"layout must be a PsiLayout, got {type(layout).__name__}")
+        width = layout.width
         n_iter = _per_layer("n_iter", self.n_iter, checks.positive_int)  # type: ignore[arg-type]
         sigma_h0 = _per_layer("sigma_h0", self.sigma_h0, checks.positive)
         sigma_k = _per_layer("sigma_k", self.sigma_k, checks.positive)
         layers = []
-        for k, (name, cols, delta) in enumerate([("dims", self.dims_slice, self.dims_delta),
-                                                 ("orientation", self.quat_slice, self.quat_delta),
-                                                 ("grasp", self.grasp_slice, self.grasp_delta)]):
+        for k, (name, cols, delta) in enumerate([("dims", layout.dims, self.dims_delta),
+                                                 ("orientation", layout.orientation, self.quat_delta),
+                                                 ("grasp", layout.grasp, self.grasp_delta)]):
             try:
                 dmax, dmin = delta
             except (TypeError, ValueError):
@@ -109,7 +97,7 @@ class LayeredNetwork:
         log_base = checks.positive("log_base", self.log_base)
         if log_base <= 1:
             raise ValueError(f"log_base must be > 1, got {log_base!r}")
-        tree = TreeSpec(self.task_slice, tuple(layers), log_base, checks.positive_int("max_steps", self.max_steps))
+        tree = TreeSpec(layout.task, tuple(layers), log_base, checks.positive_int("max_steps", self.max_steps))
         return tree, width  # type: ignore[arg-type]
 
     def fit(self, X: object) -> "LayeredNetwork":
@@ -117,7 +105,7 @@ class LayeredNetwork:
         tree, width = self.tree_spec()
         A = validate_rows(X, tree, width)
         roots = build(A, np.arange(A.shape[0]), 0, tree)
-        self.codebook_ = Codebook(A, roots, tree)
+        self.codebook_ = Codebook(A, roots, tree, self.layout)
         self.n_codes_ = self.codebook_.n_codes
         self.n_features_in_ = width
         return self

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kbgrasp import psi
+from kbgrasp.som.layout import PsiLayout, canonical_quat
 
 # 2-D study: 7 dense square regions (30 uniform points each), one at the centre of the
 # unit square and six on a hexagon of radius STUDY_RADIUS around it, and 4 sparse corner
@@ -43,8 +43,14 @@ TABLE_III_DIMS_CM = np.array([
     [29.5, 3.4, 1.7], [25.8, 2.4, 1.6], [22.1, 2.4, 1.6],
 ])
 KNIFE_YAWS_DEG = np.arange(36) * 10.0
-# Per-task grasp templates in the knife frame (psi.GRASP_FIELDS order); the position and
-# spread depend on the knife box, the rest is constant per task, plus seeded noise.
+# The rows knife_like writes: 1 task bit (delivery 0, tool use 1), dims [cm], the knife's
+# quaternion, 16 grasp numbers with the palm quaternion at G[9:13]. It is the layout of
+# kbgrasp.psi.LAYOUT (tests/test_som_network.py checks that they are equal).
+KNIFE_LAYOUT = PsiLayout(slice(0, 1), slice(1, 4), slice(4, 8), slice(8, 24), slice(9, 13),
+                         (("delivery", (0.0,)), ("tool-use", (1.0,))))
+# Per-task grasp templates in the knife frame (G's order: finger start angles, closing
+# velocities, palm position, palm quaternion, gauge targets); the position and spread
+# depend on the knife box, the rest is constant per task, plus seeded noise.
 _VELOCITY = {0: 1.0, 1: 1.5}          # closing velocity [rad/s]
 _GAUGE = {0: 0.3, 1: 0.6}             # strain-gauge target [N m]
 # Palm orientations: 160 deg about x (top, tilted) and 90 deg about x (side). Both keep w
@@ -73,7 +79,7 @@ def _grasp_template(task: np.ndarray, dims_cm: np.ndarray) -> np.ndarray:
 def knife_like(n_trials: int = 1, seed: int = 0) -> np.ndarray:
     """Synthetic psi rows shaped like the paper's knife data: 6 knives x 36 yaws x 2 tasks x trials.
 
-    ``n_trials = 1`` gives the 432-row set. Rows follow the :mod:`kbgrasp.psi` layout; the
+    ``n_trials = 1`` gives the 432-row set. Rows follow :data:`KNIFE_LAYOUT`; the
     grasp part is a per-task template in the knife frame (so it does not depend on the yaw)
     with Gaussian noise, not a simulated grasp.
     """
@@ -83,8 +89,9 @@ def knife_like(n_trials: int = 1, seed: int = 0) -> np.ndarray:
         indexing="ij"))
     dims = TABLE_III_DIMS_CM[knife]
     half = np.deg2rad(KNIFE_YAWS_DEG[yaw]) / 2
-    quat = psi.canonical_quat(np.column_stack([np.cos(half), np.zeros_like(half), np.zeros_like(half), np.sin(half)]))
-    grasp = _grasp_template(task, dims) + rng.normal(size=(task.size, psi.GRASP_WIDTH)) * _NOISE
-    hq = slice(9, 13)
-    grasp[:, hq] = psi.canonical_quat(grasp[:, hq])
+    quat = canonical_quat(np.column_stack([np.cos(half), np.zeros_like(half), np.zeros_like(half), np.sin(half)]))
+    n_grasp = KNIFE_LAYOUT.grasp.stop - KNIFE_LAYOUT.grasp.start
+    grasp = _grasp_template(task, dims) + rng.normal(size=(task.size, n_grasp)) * _NOISE
+    hq = KNIFE_LAYOUT.hand_quat
+    grasp[:, hq] = canonical_quat(grasp[:, hq])
     return np.column_stack([task.astype(float), dims, quat, grasp])
