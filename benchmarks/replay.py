@@ -98,7 +98,7 @@ def run_in_process(db: Path, workers: int) -> dict:
     """The same replay with per-round accounting."""
     import warnings
 
-    from kbgrasp.cli.replay import KnowledgeBaseLearner
+    from kbgrasp.planner.learner import KnowledgeBaseLearner
     from kbgrasp.knife.dims import NOVEL_KNIVES, PRESETS
     from kbgrasp.knowledge.store import KnowledgeBase
     from kbgrasp.planner.replay import ROUND_SIZE, Query, replay

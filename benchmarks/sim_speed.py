@@ -25,7 +25,7 @@ from kbgrasp.sim import protocols  # noqa: E402
 from kbgrasp.sim.execution import Simulation, _reach_and_grasp  # noqa: E402
 from kbgrasp.knife.dims import PRESETS  # noqa: E402
 from kbgrasp.paths import MODELS_DIR  # noqa: E402
-from kbgrasp.sim.scene import SceneConfig, build_scene  # noqa: E402
+from kbgrasp.sim.scene import Physics, Placement, build_scene  # noqa: E402
 from kbgrasp.sim.smoke import scripted_grasp  # noqa: E402
 from kbgrasp.tasks import Task  # noqa: E402
 
@@ -46,9 +46,9 @@ def steps_per_second(model: mujoco.MjModel, data: mujoco.MjData) -> float:
 
 
 def held_state(noslip: int, task: Task) -> tuple[mujoco.MjModel, mujoco.MjData, int]:
-    scene = build_scene(SceneConfig(PRESETS["train-3"], 40.0, noslip_iterations=noslip))
+    scene = build_scene(Placement(PRESETS["train-3"], 40.0), Physics(noslip_iterations=noslip))
     sim = Simulation(scene)
-    _reach_and_grasp(sim, scripted_grasp(scene.placement, task), 0.08)
+    _reach_and_grasp(sim, scripted_grasp(scene.pose, task), 0.08)
     sim.set_reference()
     protocols.lift_out(sim)
     return scene.model, sim.data, sim.data.ncon
@@ -62,7 +62,7 @@ def main() -> None:
     print(f"{'model':<46} {'steps/s':>10} {'ratio':>7} {'contacts':>9}")
     print(f"{'bare arm (wam.xml)':<46} {base:>10.0f} {1.0:>7.2f} {0:>9}")
 
-    scene = build_scene(SceneConfig(PRESETS["train-3"], 40.0))
+    scene = build_scene(Placement(PRESETS["train-3"], 40.0))
     data = scene.new_data()
     mujoco.mj_step(scene.model, data, nstep=100)
     rate = steps_per_second(scene.model, data)

@@ -23,7 +23,7 @@ from kbgrasp.sim import protocols
 from kbgrasp.recording.rerun import rerun as recording
 from kbgrasp.sim.execution import TrialLog, execute
 from kbgrasp.knife.dims import PRESETS
-from kbgrasp.sim.scene import KNIFE_BODY, SceneConfig, build_scene
+from kbgrasp.sim.scene import KNIFE_BODY, Placement, build_scene
 from kbgrasp.sim.smoke import scripted_grasp
 from kbgrasp.tasks import Task
 
@@ -31,9 +31,9 @@ TOLERANCE = 1e-5  # [m] and [rad]; the viewer holds float32 poses
 out = Path(sys.argv[1])
 out.mkdir(parents=True, exist_ok=True)
 
-scene = build_scene(SceneConfig(PRESETS["train-3"], 40.0))
+scene = build_scene(Placement(PRESETS["train-3"], 40.0))
 log = TrialLog()
-result = execute(scene, scripted_grasp(scene.placement, Task.TOOL_USE), protocols.smoke, log=log)
+result = execute(scene, scripted_grasp(scene.pose, Task.TOOL_USE), protocols.smoke, log=log)
 trial = "train-3/yaw040/tool-use/a1"
 lift = [i for i, s in enumerate(log.stage) if s == "lift"]
 i = lift[len(lift) // 2]  # mid-grasp: half way through the lift out of the foam

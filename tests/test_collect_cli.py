@@ -207,7 +207,7 @@ def _fake_collect_slot(slot, seed, max_attempts=10, record=False, scene_config=N
 
 
 def test_resume_skips_finished_and_retries_exhausted_with_a_higher_cap(tmp_path, capsys, monkeypatch):
-    from kbgrasp.cli import collect
+    from kbgrasp.knowledge import collect
 
     monkeypatch.setattr(collect, "collect_slot", _fake_collect_slot)
     db = str(tmp_path / "kb.sqlite")

@@ -252,7 +252,7 @@ def _files(directory: Path) -> dict[str, bytes]:
 def test_demo_report_from_a_tiny_replay_and_evaluation(tiny_kb, tiny_evaluation, monkeypatch):
     """The demo's last step: stills, MP4s and report.md from a replay JSON and an evaluation
     (the Rerun viewer replaced by its no-viewer note, which is what the report must survive)."""
-    from kbgrasp.cli import demo
+    from kbgrasp.evaluation import demo
     from kbgrasp.evaluation.report import write_report
 
     out = tiny_evaluation[0].parent

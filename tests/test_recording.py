@@ -18,7 +18,7 @@ from kbgrasp.sim.execution import TrialLog, execute
 from kbgrasp.sim.grasp import Grasp
 from kbgrasp.knife.dims import PRESETS
 from kbgrasp.robot.spec import ARM_JOINTS, HAND_PREFIX, arm_qpos_adr
-from kbgrasp.sim.scene import KNIFE_BODY, SceneConfig, build_scene
+from kbgrasp.sim.scene import KNIFE_BODY, Placement, build_scene
 from kbgrasp.sim.smoke import scripted_grasp
 from kbgrasp.tasks import Task
 
@@ -34,8 +34,8 @@ def strict():
 
 
 def _run(knife: str, yaw: float, task: Task, lift: float = 0.0):
-    scene = build_scene(SceneConfig(PRESETS[knife], yaw))
-    grasp = scripted_grasp(scene.placement, task)
+    scene = build_scene(Placement(PRESETS[knife], yaw))
+    grasp = scripted_grasp(scene.pose, task)
     if lift:
         grasp = Grasp(grasp.finger_q0, grasp.finger_speed, (grasp.palm_pos[0], 0.0, grasp.palm_pos[2] + lift),
                       grasp.palm_quat, grasp.strain_target)

@@ -8,13 +8,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from kbgrasp.knife.dims import PRESETS
+from kbgrasp.knife.dims import PRESETS, TRAINING_YAWS_DEG
 from kbgrasp.paths import MODELS_DIR, SCENES_DIR
 from kbgrasp.robot.spec import wam_bhand_spec
-from kbgrasp.sim.scene import KNIFE_BODY, SceneConfig, build_scene, build_scene_spec
+from kbgrasp.sim.scene import KNIFE_BODY, Placement, build_scene, build_scene_spec
 
 MODEL_FILES = sorted(MODELS_DIR.glob("*.xml")) + sorted(SCENES_DIR.glob("*.xml"))
-TRAINING_YAWS = [10.0 * i for i in range(36)]
+TRAINING_YAWS = list(TRAINING_YAWS_DEG)
 
 
 def warnings_of(data: mujoco.MjData) -> dict[str, int]:
@@ -39,7 +39,7 @@ def test_model_file_runs_one_second_of_random_control_without_warnings(path: Pat
 def test_knife_stands_five_seconds_at_every_training_yaw(knife):
     worst_tilt, worst_drift = 0.0, 0.0
     for yaw in TRAINING_YAWS:
-        scene = build_scene(SceneConfig(PRESETS[knife], yaw))
+        scene = build_scene(Placement(PRESETS[knife], yaw))
         data = scene.new_data()
         body = scene.model.body(KNIFE_BODY).id
         pos0 = data.xpos[body].copy()
@@ -55,11 +55,11 @@ def test_knife_stands_five_seconds_at_every_training_yaw(knife):
 @pytest.mark.parametrize("knife", ["train-1", "train-6"])
 def test_pulling_the_knife_out_needs_only_a_modest_force(knife):
     """Ramp an upward force at the knife's CoM (4 N/s on top of its weight) until it rises 5 mm."""
-    scene = build_scene(SceneConfig(PRESETS[knife], 30.0))
+    scene = build_scene(Placement(PRESETS[knife], 30.0))
     model, data = scene.model, scene.new_data()
     body = model.body(KNIFE_BODY).id
     mujoco.mj_step(model, data, nstep=250)
-    z0, weight = data.xpos[body][2], scene.placement.geometry.mass * 9.81
+    z0, weight = data.xpos[body][2], scene.pose.geometry.mass * 9.81
     extra = None
     for k in range(2500):
         data.xfrc_applied[body, 2] = weight + 4.0 * k * model.opt.timestep
@@ -72,9 +72,9 @@ def test_pulling_the_knife_out_needs_only_a_modest_force(knife):
 
 
 def test_knife_stands_at_its_yaw_with_the_edge_in_the_slot():
-    scene = build_scene(SceneConfig(PRESETS["train-3"], 125.0))
+    scene = build_scene(Placement(PRESETS["train-3"], 125.0))
     data = scene.new_data()
-    placement = scene.placement
+    placement = scene.pose
     body = scene.model.body(KNIFE_BODY).id
     yaw = np.degrees(np.arctan2(data.xmat[body][3], data.xmat[body][0]))
     assert yaw == pytest.approx(125.0, abs=1e-6)
@@ -85,16 +85,16 @@ def test_knife_stands_at_its_yaw_with_the_edge_in_the_slot():
 
 
 def test_handle_overhangs_the_foam():
-    scene = build_scene(SceneConfig(PRESETS["train-6"], 0.0))
+    scene = build_scene(Placement(PRESETS["train-6"], 0.0))
     model, data = scene.model, scene.new_data()
     foam_x0 = min(data.geom_xpos[model.geom(g).id][0] - model.geom(g).size[0]
                   for g in ("foam_base", "foam_wall_left", "foam_wall_right"))
-    handle_end = scene.placement.to_world([scene.placement.geometry.handle_x[1], 0, 0])[0]
+    handle_end = scene.pose.to_world([scene.pose.geometry.handle_x[1], 0, 0])[0]
     assert handle_end < foam_x0
 
 
 def test_robot_geoms_never_collide_with_each_other_but_touch_the_scene():
-    spec, _ = build_scene_spec(SceneConfig(PRESETS["train-1"], 0.0))
+    spec, _ = build_scene_spec(Placement(PRESETS["train-1"], 0.0))
     model = spec.compile()
     robot = [g for g in range(model.ngeom) if model.geom_contype[g] == 2]
     assert robot, "robot collision geoms"

@@ -7,7 +7,7 @@ from kbgrasp.sim import protocols
 from kbgrasp.sim.execution import execute
 from kbgrasp.sim.grasp import Grasp
 from kbgrasp.knife.dims import PRESETS
-from kbgrasp.sim.scene import SceneConfig, build_scene
+from kbgrasp.sim.scene import Placement, build_scene
 from kbgrasp.sim.smoke import run_smoke, scripted_grasp
 from kbgrasp.tasks import Task
 
@@ -24,8 +24,8 @@ def test_smoke_grasps_hold_for_both_tasks(knife, yaw):
 
 
 def test_the_measured_grasp_is_what_was_executed():
-    scene = build_scene(SceneConfig(PRESETS["train-3"], 40.0))
-    commanded = scripted_grasp(scene.placement, Task.TOOL_USE)
+    scene = build_scene(Placement(PRESETS["train-3"], 40.0))
+    commanded = scripted_grasp(scene.pose, Task.TOOL_USE)
     result = execute(scene, commanded, protocols.smoke)
     assert result.success
     measured = Grasp.from_vector(result.measured_grasp)
@@ -36,8 +36,8 @@ def test_the_measured_grasp_is_what_was_executed():
 
 
 def test_a_grasp_in_the_air_fails_at_close():
-    scene = build_scene(SceneConfig(PRESETS["train-3"], 0.0))
-    good = scripted_grasp(scene.placement, Task.DELIVERY)
+    scene = build_scene(Placement(PRESETS["train-3"], 0.0))
+    good = scripted_grasp(scene.pose, Task.DELIVERY)
     high = Grasp(good.finger_q0, good.finger_speed, (good.palm_pos[0], 0.0, good.palm_pos[2] + 0.15),
                  good.palm_quat, good.strain_target)
     result = execute(scene, high, protocols.smoke)
@@ -49,7 +49,7 @@ def test_board_force_ignores_the_hand_touching_the_board():
     """A hand-board contact must not be read as (or crash) the knife-board force."""
     from kbgrasp.sim.execution import Simulation
 
-    scene = build_scene(SceneConfig(PRESETS["train-3"], 0.0))
+    scene = build_scene(Placement(PRESETS["train-3"], 0.0))
     sim = Simulation(scene)
     scene.set_board_collision(True)
     board = scene.model.geom("board")

@@ -1,32 +1,16 @@
 """``kbgrasp collect``: sample and execute grasps for every (knife, yaw, task) slot and store
-the candidates in the grasp knowledge base (Section VI-B; docs/collection.md).
-
-Slots run in a process pool (``spawn`` start method: no forked MuJoCo or thread state);
-each worker returns its :class:`~kbgrasp.knowledge.collection.SlotOutcome` and the main process is
-the only writer of the database (one transaction per slot) and of the ``.rrd`` file.
-A slot's attempts depend only on the seed and the slot (:func:`kbgrasp.knowledge.collection.slot_rng`),
-and exports are sorted, so the result does not depend on the worker count or on resumes.
-"""
+the candidates in the grasp knowledge base (Section VI-B; docs/collection.md). The run
+itself is :func:`kbgrasp.knowledge.collect.collect`."""
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import os
-import re
 import sys
-import time
-from collections import Counter
-from collections.abc import Iterator, Sequence
-from pathlib import Path
 from typing import Any
-
-from tqdm import tqdm
 
 from kbgrasp.cli.options import (
     DEFAULT_DB,
-    TRAINING_YAWS_DEG,
     add_db,
     add_json,
     add_knife,
@@ -38,12 +22,11 @@ from kbgrasp.cli.options import (
     integer,
     knives_or_default,
 )
-from kbgrasp.knowledge.collection import DEFAULT_MAX_ATTEMPTS, Slot, SlotOutcome, collect_slot
 from kbgrasp.errors import UserError
-from kbgrasp.knife.dims import TRAINING_KNIVES, KnifeDims, knife_label
-from kbgrasp.knowledge.store import KnowledgeBase, SlotStatus, check_database_path
-from kbgrasp.tasks import Task
-from kbgrasp.workers import spawn_pool
+from kbgrasp.files import check_output
+from kbgrasp.knife.dims import TRAINING_KNIVES, TRAINING_YAWS_DEG
+from kbgrasp.knowledge import DEFAULT_MAX_ATTEMPTS
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -75,147 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-# -- slots ------------------------------------------------------------------------------------------
-
-
-def build_slots(knives: Sequence[KnifeDims], yaws: Sequence[float], tasks: Sequence[Task]) -> list[Slot]:
-    """Every (knife, yaw, task) in the given order, duplicates (same key) dropped."""
-    seen: dict[str, Slot] = {}
-    for knife in knives:
-        for yaw in yaws:
-            for task in tasks:
-                slot = Slot(knife, float(yaw), Task(task))
-                seen.setdefault(slot.key, slot)
-    return list(seen.values())
-
-
-def is_finished(status: SlotStatus | None, max_attempts: int) -> bool:
-    """A slot is done when it has a candidate, or failed after at least ``max_attempts``."""
-    return status is not None and (status.success or status.attempts >= max_attempts)
-
-
-# -- running ----------------------------------------------------------------------------------------
-
-
-def _run_slot(job: tuple[Slot, int, int, bool]) -> SlotOutcome:
-    slot, seed, max_attempts, record = job
-    return collect_slot(slot, seed, max_attempts=max_attempts, record=record)
-
-
-def run_slots(slots: Sequence[Slot], seed: int, max_attempts: int, workers: int,
-              record: bool = False) -> Iterator[SlotOutcome]:
-    """Outcomes of ``slots`` as they finish (any order). Close the iterator (or let an
-    exception pass through it) and the pool is terminated."""
-    jobs = [(slot, seed, max_attempts, record) for slot in slots]
-    if workers <= 1 or len(jobs) <= 1:
-        for job in jobs:
-            yield _run_slot(job)
-        return
-    pool = spawn_pool(min(workers, len(jobs)))
-    try:
-        yield from pool.imap_unordered(_run_slot, jobs, chunksize=1)
-        pool.close()
-    except BaseException:
-        pool.terminate()
-        raise
-    finally:
-        pool.join()
-
-
-def trial_id(slot: Slot, attempt: int) -> str:
-    """The timeline name of one attempt in the .rrd, e.g. ``train-1_yaw30_delivery_a0``."""
-    return f"{knife_label(slot.knife)}_yaw{slot.yaw_deg:g}_{slot.task.value}_a{attempt}"
-
-
-class Recorder:
-    """Writes every attempt's TrialLog into one .rrd (main process only)."""
-
-    def __init__(self, path: Path, seed: int) -> None:
-        from kbgrasp.recording import rerun as recording
-
-        self.seed = seed
-        append = path.exists()
-        try:
-            self.known = set(recording.recorded_trials(path)) if append else set()
-            self.writer = recording.RrdWriter(path, append=append)
-        except Exception as exc:  # noqa: BLE001 - rerun raises assorted types for a truncated or foreign file
-            raise UserError(f"cannot record into {path}: {exc}") from None
-
-    def log(self, outcome: SlotOutcome) -> None:
-        from kbgrasp.sim.scene import SceneConfig, build_scene
-
-        slot = outcome.slot
-        fresh = [a for a in outcome.attempts if a.log is not None and trial_id(slot, a.index) not in self.known]
-        if not fresh:
-            return
-        scene = build_scene(SceneConfig(slot.knife, slot.yaw_deg))
-        for attempt in fresh:
-            if not attempt.log.time:
-                continue
-            info = {"knife": knife_label(slot.knife), "dims_cm": slot.knife.as_cm, "yaw_deg": slot.yaw_deg,
-                    "task": slot.task.value, "seed": self.seed, "attempt": attempt.index,
-                    "commanded G": attempt.grasp}
-            tid = trial_id(slot, attempt.index)
-            self.writer.log_trial(tid, scene, attempt.log, attempt.result, info)
-            self.known.add(tid)
-
-    def close(self) -> None:
-        self.writer.close()
-
-
-# -- summary ----------------------------------------------------------------------------------------
-
-_NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
-
-
-def reason_pattern(reason: str) -> str:
-    """A failure reason with its numbers masked, so alike failures count together."""
-    return _NUMBER.sub("#", reason)
-
-
-def summarize(kb: KnowledgeBase, slots: Sequence[Slot], max_attempts: int) -> dict[str, Any]:
-    """Figures over the requested slots as the database has them now."""
-    finished = kb.finished_slots()
-    keys = [s.key for s in slots]
-    mine = {k: finished[k] for k in keys if k in finished}
-    done = {k: v for k, v in mine.items() if is_finished(v, max_attempts)}
-    rows = kb.attempt_rows(mine)
-    n_attempts = len(rows)
-    successes = sum(r["success"] for r in rows)
-    per_slot = [v.attempts for v in mine.values()]
-    failed = [r for r in rows if not r["success"]]
-    by_stage = Counter(r["stage"] for r in failed)
-    by_reason = Counter(f"{r['stage']}: {reason_pattern(r['reason'])}" for r in failed)
-    wall = sum(r["wall_time"] for r in rows)
-    step = sum(r["step_time"] for r in rows)
-    return {
-        "database": str(kb.path),
-        "seed": kb.seed,
-        "max_attempts": max_attempts,
-        "slots": {
-            "requested": len(keys),
-            "finished": len(done),
-            "candidates": sum(v.success for v in mine.values()),
-            "exhausted": sum(not v.success for v in done.values()),
-            "unfinished": len(keys) - len(done),
-        },
-        "attempts": {
-            "total": n_attempts,
-            "successes": successes,
-            "success_rate": successes / n_attempts if n_attempts else None,
-            "per_slot_mean": sum(per_slot) / len(per_slot) if per_slot else None,
-            "per_slot_max": max(per_slot) if per_slot else None,
-            "per_slot_histogram": {str(k): v for k, v in sorted(Counter(per_slot).items())},
-        },
-        "failures_by_stage": dict(sorted(by_stage.items(), key=lambda kv: (-kv[1], kv[0]))),
-        "failure_reasons": dict(sorted(by_reason.items(), key=lambda kv: (-kv[1], kv[0]))),
-        "trial_time": {
-            "sim_s": sum(r["sim_time"] for r in rows),
-            "wall_s": wall,
-            "mj_step_s": step,
-            "mj_step_fraction": step / wall if wall else None,
-        },
-    }
+# -- summary --------------------------------------------------------------------------------------
 
 
 def format_summary(s: dict[str, Any]) -> str:
@@ -241,23 +84,13 @@ def format_summary(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-# -- the command --------------------------------------------------------------------------------------
+# -- the command --------------------------------------------------------------------------------
 
 
-def _check_output_dir(path: Path | None, option: str) -> None:
-    if path is None:
-        return
-    parent = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise UserError(f"{option} {path} is a directory")
-    if not parent.is_dir():
-        raise UserError(f"{option} {path}: directory {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise UserError(f"{option} {path}: directory {parent} is not writable")
-
-
-def resolve_db(db: Path | None) -> Path:
+def resolve_db(db):
     """The user's --db, checked; or the default path, its directory created."""
+    from kbgrasp.knowledge.store import check_database_path
+
     if db is None:
         DEFAULT_DB.parent.mkdir(parents=True, exist_ok=True)
         return DEFAULT_DB
@@ -266,51 +99,33 @@ def resolve_db(db: Path | None) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from kbgrasp.knowledge.collect import build_slots, collect
+
     knives = knives_or_default(args.knife, TRAINING_KNIVES)
     yaws = args.yaws if args.yaws is not None else list(TRAINING_YAWS_DEG)
     slots = build_slots(knives, yaws, args.tasks)
-    _check_output_dir(args.json, "--json")
-    _check_output_dir(args.rrd, "--rrd")
+    check_output(args.json, "--json")
+    check_output(args.rrd, "--rrd")
     db = resolve_db(args.db)
-    started = time.perf_counter()
-    with KnowledgeBase.open(db, create=True) as kb:
-        kb.bind_seed(args.seed)
-        finished = kb.finished_slots()
-        todo = [s for s in slots if not is_finished(finished.get(s.key), args.max_attempts)]
-        run_info = {"workers": args.workers, "slots_run": 0, "slots_skipped": len(slots) - len(todo),
-                    "attempts_run": 0, "successes_run": 0}
-        recorder = Recorder(args.rrd, args.seed) if args.rrd is not None and todo else None
-        bar = tqdm(total=len(slots), initial=len(slots) - len(todo), desc="collect", unit="slot",
-                   disable=args.quiet, mininterval=0.5, dynamic_ncols=True)
-        interrupted = False
-        try:
-            with contextlib.closing(run_slots(todo, args.seed, args.max_attempts, args.workers,
-                                              record=recorder is not None)) as outcomes:
-                for outcome in outcomes:
-                    kb.record_slot(outcome, args.max_attempts)
-                    if recorder is not None:
-                        recorder.log(outcome)
-                    run_info["slots_run"] += 1
-                    run_info["attempts_run"] += len(outcome.attempts)
-                    run_info["successes_run"] += int(outcome.success)
-                    bar.set_postfix(candidates=run_info["successes_run"], attempts=run_info["attempts_run"],
-                                    refresh=False)
-                    bar.update(1)
-        except KeyboardInterrupt:
-            interrupted = True
-        finally:
-            bar.close()
-            if recorder is not None:
-                recorder.close()
-        wall = time.perf_counter() - started
-        if interrupted:
-            print(f"kbgrasp collect: interrupted; {run_info['slots_run']} slots finished in this run are saved "
-                  f"in {db}, run the same command again to resume", file=sys.stderr)
-            return 130
-        run_info["wall_s"] = wall
-        run_info["trials_per_s"] = run_info["attempts_run"] / wall if run_info["attempts_run"] else None
-        summary = summarize(kb, slots, args.max_attempts)
-    summary["run"] = run_info
+    bar = tqdm(total=len(slots), desc="collect", unit="slot", disable=args.quiet, mininterval=0.5,
+               dynamic_ncols=True)
+
+    def progress(done: int, total: int, run: dict[str, int]) -> None:
+        bar.n = done
+        bar.set_postfix(candidates=run["successes_run"], attempts=run["attempts_run"], refresh=False)
+        bar.refresh()
+
+    try:
+        summary = collect(db, slots, args.seed, args.max_attempts, args.workers, args.rrd, progress)
+    finally:
+        bar.close()
+    run_info = summary["run"]
+    if run_info["interrupted"]:
+        print(f"kbgrasp collect: interrupted; {run_info['slots_run']} slots finished in this run are saved "
+              f"in {db}, run the same command again to resume", file=sys.stderr)
+        return 130
     print(format_summary(summary))
     if args.json is not None:
         try:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from kbgrasp.cli.options import (
@@ -17,13 +16,9 @@ from kbgrasp.cli.options import (
     add_yaws,
     integer,
 )
-from kbgrasp.cli.replay import check_output
-from kbgrasp.errors import UserError
-from kbgrasp.evaluation.experiments import Sizes, evaluate
+from kbgrasp.evaluation.sizes import Sizes
+from kbgrasp.files import check_output
 from kbgrasp.knife.dims import NOVEL_KNIVES
-from kbgrasp.knowledge.store import KnowledgeBase
-from kbgrasp.evaluation.report import evaluation_tables
-from kbgrasp.workers import spawn_executor
 
 DEFAULT_OUT = Path("results/evaluation")
 
@@ -109,28 +104,13 @@ def sizes_of(args: argparse.Namespace) -> Sizes:
 
 
 def run(args: argparse.Namespace) -> int:
+    from kbgrasp.evaluation.demo import run_evaluation
+
     sizes = sizes_of(args)
     check_output(args.out, "--out", directory=True)
     check_output(args.json, "--json")
-    with KnowledgeBase.open(args.db, readonly=True) as kb:
-        if kb.count("candidates") == 0:  # refuse before any work
-            raise UserError(f"{args.db} holds no grasp candidates; run kbgrasp collect first")
-        kb.load_built_codebook(args.codebook)
-        executor = spawn_executor(args.workers) if args.workers > 1 else None
-        try:
-            result = evaluate(kb, sizes, args.seed, executor, args.codebook)
-        finally:
-            if executor is not None:
-                executor.shutdown(cancel_futures=True)
-    result["timing"]["workers"] = args.workers
-    tables = evaluation_tables(result)
+    _, tables, json_path = run_evaluation(args.db, sizes, args.seed, args.workers, args.codebook, args.out,
+                                          args.json)
     print(tables)
-    try:
-        args.out.mkdir(parents=True, exist_ok=True)
-        json_path = args.json or args.out / "evaluation.json"
-        json_path.write_text(json.dumps(result, indent=1) + "\n")
-        (args.out / "evaluation.md").write_text("# Evaluation\n\n" + tables + "\n")
-    except OSError as exc:
-        raise UserError(f"cannot write the results: {exc}") from None
     print(f"wrote {json_path} and {args.out / 'evaluation.md'}")
     return 0

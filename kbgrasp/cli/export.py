@@ -6,8 +6,7 @@ import argparse
 from pathlib import Path
 
 from kbgrasp.cli.options import add_db
-from kbgrasp.errors import UserError
-from kbgrasp.knowledge.store import KnowledgeBase, export, export_format
+from kbgrasp.files import check_output
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -29,13 +28,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from kbgrasp.knowledge.store import KnowledgeBase, export, export_format
+
     out: Path = args.out
     export_format(out)  # reject a bad extension before reading anything
-    parent = out.parent if str(out.parent) else Path(".")
-    if out.is_dir():
-        raise UserError(f"--out {out} is a directory")
-    if not parent.is_dir():
-        raise UserError(f"--out {out}: directory {parent} does not exist")
+    check_output(out, "--out")
     with KnowledgeBase.open(args.db, readonly=True) as kb:
         n = export(kb, out)
     print(f"wrote {n} candidates from {args.db} to {out}")

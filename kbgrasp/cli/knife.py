@@ -8,7 +8,6 @@ from pathlib import Path
 from kbgrasp.cli.options import add_knife, knives_or_default
 from kbgrasp.errors import UserError
 from kbgrasp.knife.dims import knife_label
-from kbgrasp.knife.geometry import PARTS, KnifeGeometry, build_knife
 
 DEFAULT_KNIFE = "train-1"
 MESH_FORMATS = ("stl", "obj")
@@ -39,6 +38,8 @@ def run(args: argparse.Namespace) -> int:
     out: Path | None = args.out
     if out is not None:
         _mesh_format(out)  # reject a bad extension before building anything
+    from kbgrasp.knife.geometry import build_knife
+
     geom = build_knife(knives_or_default(args.knife, (DEFAULT_KNIFE,))[0])
     if out is not None:
         write_mesh(geom, out)
@@ -48,8 +49,10 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def describe(geom: KnifeGeometry) -> str:
+def describe(geom) -> str:
     """One line: the knife's name, its mesh bbox [cm] and mass [g], total and per part."""
+    from kbgrasp.knife.geometry import PARTS
+
     length, thickness, width = (100 * geom.mesh.extents).tolist()
     parts = ", ".join(f"{part} {1000 * geom.part_mass[part]:.1f}" for part in PARTS)
     return (
@@ -58,7 +61,7 @@ def describe(geom: KnifeGeometry) -> str:
     )
 
 
-def write_mesh(geom: KnifeGeometry, path: Path) -> None:
+def write_mesh(geom, path: Path) -> None:
     """Write the visual mesh to ``path`` as STL or OBJ, by its extension.
 
     Raises:

@@ -14,8 +14,6 @@ from pathlib import Path
 from kbgrasp.knife.dims import PRESETS, KnifeDims, parse_knife
 from kbgrasp.tasks import Task, parse_tasks
 
-TRAINING_YAWS_DEG = tuple(float(10 * i) for i in range(36))
-
 
 def _argtype(parse):
     """Wrap a parser raising ValueError as an argparse type (one-line message)."""

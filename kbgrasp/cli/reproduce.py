@@ -11,9 +11,6 @@ import json
 from pathlib import Path
 
 from kbgrasp.cli.options import add_seed
-from kbgrasp.som.study.datasets import study_2d
-from kbgrasp.som.study.figures import draw
-from kbgrasp.som.study.study import StudyParams, read_csv, run_study
 
 DEFAULT_OUT = Path("results/reproduce")
 
@@ -38,6 +35,10 @@ def _summary(study: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from kbgrasp.som.study.datasets import study_2d
+    from kbgrasp.som.study.figures import draw
+    from kbgrasp.som.study.study import StudyParams, read_csv, run_study
+
     X, labels = read_csv(args.data) if args.data else study_2d(args.seed)
     study = run_study(X, labels, StudyParams(), seed=args.seed)
     study["data"] = str(args.data) if args.data else f"study_2d(seed={args.seed})"

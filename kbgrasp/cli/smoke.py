@@ -6,11 +6,11 @@ import argparse
 import json
 import math
 
-from tqdm import tqdm
-
 from kbgrasp.cli.options import add_json, add_knife, add_tasks, add_yaws, knives_or_default
 from kbgrasp.knife.dims import knife_label
-from kbgrasp.sim.smoke import DEFAULT_KNIVES, DEFAULT_YAWS, SmokeTrial, run_smoke
+
+DEFAULT_KNIVES = ("train-1", "train-3", "train-6")
+DEFAULT_YAWS = (0.0, 90.0, 180.0, 270.0)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def _row(trial: SmokeTrial) -> dict:
+def _row(trial) -> dict:
     r = trial.result
     hold = r.metrics.get("hold", r.metrics.get("lift", {}))
     return {
@@ -45,6 +45,10 @@ def _row(trial: SmokeTrial) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from kbgrasp.sim.smoke import run_smoke
+
     if args.noslip < 0:
         raise ValueError(f"--noslip must be >= 0, got {args.noslip}")
     knives = knives_or_default(args.knife, DEFAULT_KNIVES)

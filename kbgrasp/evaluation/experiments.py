@@ -33,7 +33,7 @@ import warnings
 from collections import Counter
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -42,16 +42,16 @@ from tqdm import tqdm
 from kbgrasp.planner import baselines
 from kbgrasp.errors import UserError
 from kbgrasp.sim.execution import TrialResult
-from kbgrasp.knife.dims import NOVEL_KNIVES, PRESETS, TRAINING_KNIVES, KnifeDims, knife_label
+from kbgrasp.knife.dims import PRESETS, TRAINING_KNIVES, KnifeDims, knife_label
 from kbgrasp.knife.geometry import build_knife
 from kbgrasp.knowledge.store import KnowledgeBase
 from kbgrasp.planner.replay import ROUND_SIZE, Query, ReplayTrial, execute_grasp, learn_in_memory, replay, select
-from kbgrasp.sim.scene import SceneConfig
+from kbgrasp.sim.scene import DEFAULT_PHYSICS, Physics
+from kbgrasp.evaluation.sizes import Sizes
 from kbgrasp.som import Codebook, GrowthCapWarning
 from kbgrasp.tasks import Task
 
 Z95 = 1.959963984540054  # the 97.5 % quantile of the standard normal
-TRAINING_YAWS = tuple(float(10 * i) for i in range(36))
 
 # Method names, in the order tables list them.
 NEAREST, KMEANS, KMEDOIDS, RANDOM = "nearest candidate", "k-means", "k-medoids", "random candidate"
@@ -94,45 +94,6 @@ def rate_of(rows: Sequence[dict[str, Any]]) -> Rate:
 # -- what is measured -------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Sizes:
-    """How much each experiment runs (docs/evaluation.md has the defaults' cost)."""
-
-    knives: tuple[KnifeDims, ...] = tuple(PRESETS[k] for k in NOVEL_KNIVES)
-    yaws: tuple[float, ...] = TRAINING_YAWS
-    tasks: tuple[Task, ...] = tuple(Task)
-    off_grid_offset_deg: float = 5.0
-    sweep_knives: int = 10  # random knives inside the training box, and as many outside it
-    sweep_yaws: int = 4  # random yaws per sweep knife
-    margin: float = 0.15  # how far beyond the training box the outside knives may go (fraction)
-    robust_stride: int = 1  # robustness runs every robust_stride-th yaw of the comparison
-    dims_noise_cm: float = 0.5
-    yaw_noise_deg: float = 5.0
-    frictions: tuple[float, ...] = (0.8, 1.2)
-    timestep: float = 0.001  # [s], half the default
-    curve_block: int = 24  # trials per learning-curve block
-    curve_orders: int = 3  # seeded random orders of the learning curve
-
-    def __post_init__(self) -> None:
-        for name in ("sweep_knives", "sweep_yaws", "curve_orders"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0")
-        if self.robust_stride < 1 or self.curve_block < 1:
-            raise ValueError("robust_stride and curve_block must be >= 1")
-        if not (self.knives and self.yaws and self.tasks):
-            raise ValueError("the comparison needs at least one knife, yaw and task")
-        if self.margin < 0 or self.dims_noise_cm < 0 or self.yaw_noise_deg < 0:
-            raise ValueError("margin and noise levels must be >= 0")
-        if self.timestep <= 0 or any(f <= 0 for f in self.frictions):
-            raise ValueError("timestep and friction scales must be > 0")
-
-    def as_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["knives"] = [list(k.as_cm) for k in self.knives]
-        d["tasks"] = [t.value for t in self.tasks]
-        return d
-
-
 class Selector(Protocol):
     """What replay uses of a codebook."""
 
@@ -150,7 +111,7 @@ class Experiment:
     queries: list[Query]
     selector: Selector
     learn: bool = False
-    scene_config: SceneConfig | None = None  # solver settings (its knife and yaw are the query's)
+    physics: Physics = DEFAULT_PHYSICS
     perceive: Callable[[Query], Query] | None = None
     cost: float = 1.0  # relative time per trial, to schedule the slowest first
     trials: list[ReplayTrial] = field(default_factory=list)
@@ -248,8 +209,6 @@ def plan(codebook: Codebook, table: Any, sizes: Sizes, seed: int) -> list[Experi
     def fresh() -> Codebook:  # an in-memory copy per run
         return Codebook.from_bytes(codebook.to_bytes(), codebook.layout)
 
-    def solver(**settings: Any) -> SceneConfig:  # its knife and yaw are replaced by the query's
-        return SceneConfig(sizes.knives[0], **settings)
 
     ours = fresh()
     experiments = [
@@ -273,10 +232,10 @@ def plan(codebook: Codebook, table: Any, sizes: Sizes, seed: int) -> list[Experi
                                   perceive=NoisyPerception(seed, sizes.dims_noise_cm, sizes.yaw_noise_deg)))
     for f in sizes.frictions:
         experiments.append(Experiment(f"friction x{f:g}", "robustness", robust, ours,
-                                      scene_config=solver(friction_scale=f)))
+                                      physics=Physics(friction_scale=f)))
     experiments.append(Experiment(f"timestep {1000 * sizes.timestep:g} ms", "robustness", robust, ours,
-                                  scene_config=solver(timestep=sizes.timestep),
-                                  cost=SceneConfig(sizes.knives[0]).timestep / sizes.timestep))
+                                  physics=Physics(timestep=sizes.timestep),
+                                  cost=DEFAULT_PHYSICS.timestep / sizes.timestep))
     for k in range(sizes.curve_orders):
         order = np.random.default_rng([seed, 10 + k]).permutation(len(queries))
         experiments.append(Experiment(f"learning order {k + 1}", "learning curve",
@@ -333,7 +292,7 @@ def run(experiments: Sequence[Experiment], executor: Executor | None, bar: tqdm 
     def learn_run(e: Experiment) -> list[ReplayTrial]:
         out = []
         guarded = GuardedExecutor(executor)
-        for trial in replay(e.selector, e.queries, learn_in_memory, guarded, e.scene_config, perceive=e.perceive):
+        for trial in replay(e.selector, e.queries, learn_in_memory, guarded, e.physics, perceive=e.perceive):
             out.append(trial)
             if bar is not None:
                 bar.update(1)
@@ -351,7 +310,7 @@ def run(experiments: Sequence[Experiment], executor: Executor | None, bar: tqdm 
     for e in fixed:
         for q in e.queries:
             code = select(e.selector, e.perceive(q) if e.perceive else q)
-            jobs.append((q, np.array(e.selector.grasps[code], dtype=float), code, e.scene_config, False))
+            jobs.append((q, np.array(e.selector.grasps[code], dtype=float), code, e.physics, False))
             owners.append(e)
         e.trials = []
     results = map(guarded_execute, jobs) if executor is None else executor.map(guarded_execute, jobs, chunksize=2)

@@ -84,6 +84,8 @@ PRESETS: dict[str, KnifeDims] = {
 }
 TRAINING_KNIVES = tuple(f"train-{i}" for i in range(1, 7))
 NOVEL_KNIVES = tuple(f"novel-{i}" for i in range(1, 4))
+# The paper's 36 orientations (Section VI-B): every 10 degrees about the vertical.
+TRAINING_YAWS_DEG = tuple(float(10 * i) for i in range(36))
 
 
 def parse_knife(text: str) -> KnifeDims:

@@ -14,28 +14,21 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from kbgrasp.sim import templates
-from kbgrasp.sim import protocols
-from kbgrasp.sim.execution import TrialLog, TrialResult, execute
-from kbgrasp.sim.grasp import Grasp
-from kbgrasp.sim.templates import (
-    pinch_depth,
-    pinch_x_range,
-    robot_facing_side,
-    side_wrap,
-    top_pinch,
-    wrap_x_range,
-)
 from kbgrasp.knife.dims import KnifeDims
-from kbgrasp.psi import PSI_WIDTH, task_code, yaw_quat
-from kbgrasp.sim.scene import KnifePlacement, SceneConfig, build_scene
+from kbgrasp.knowledge import DEFAULT_MAX_ATTEMPTS
+from kbgrasp.psi import PSI_WIDTH, task_code
+from kbgrasp.sim import templates
+from kbgrasp.sim.execution import TrialLog, TrialResult
+from kbgrasp.sim.grasp import Grasp
+from kbgrasp.sim.scene import DEFAULT_PHYSICS, KnifePose, Physics, Placement, build_scene
+from kbgrasp.sim.templates import pinch_depth, pinch_x_range, side_wrap, top_pinch, wrap_x_range
+from kbgrasp.sim.trial import run_trial
 from kbgrasp.tasks import Task
 
-DEFAULT_MAX_ATTEMPTS = 10
-PROTOCOLS = {Task.DELIVERY: protocols.delivery, Task.TOOL_USE: protocols.tool_use}
 
 # Sampling (docs/collection.md). The first attempt of a slot jitters the task's template
 # grasp a little; retries draw from the wide ranges, so a slot whose template fails still
@@ -59,6 +52,10 @@ class Slot:
     yaw_deg: float
     task: Task
 
+    @cached_property
+    def placement(self) -> Placement:
+        return Placement(self.knife, self.yaw_deg)
+
     @property
     def key(self) -> str:
         """A stable text key, e.g. ``29.6,8.4,2.8|30|delivery``."""
@@ -72,20 +69,20 @@ def slot_rng(seed: int, slot: Slot) -> np.random.Generator:
     return np.random.default_rng([seed, int.from_bytes(digest[:8], "little")])
 
 
-def sample_grasp(rng: np.random.Generator, placement: KnifePlacement, task: Task, attempt: int = 0) -> Grasp:
-    """Draw one grasp suited to ``task`` for the knife at ``placement``.
+def sample_grasp(rng: np.random.Generator, pose: KnifePose, task: Task, attempt: int = 0) -> Grasp:
+    """Draw one grasp suited to ``task`` for the knife standing at ``pose``.
 
     ``attempt`` 0 jitters the template (:data:`JITTER`); later attempts draw from the wide
     ranges, with F3 on either face of the blade for the pinch.
     """
-    g = placement.geometry
-    side = robot_facing_side(placement.yaw_deg, placement.pos[:2])
+    g = pose.geometry
+    side = pose.robot_facing_side()
     if attempt == 0:
         jitter = {k: rng.uniform(-v, v) for k, v in JITTER.items()}
         speeds = tuple(templates.CLOSING_SPEED + jitter["speed"] + np.zeros(3))
         strains = tuple(templates.STRAIN_TARGET + jitter["strain"] + np.zeros(3))
         if task is Task.DELIVERY:
-            exposed = g.spine_z - g.edge_z - placement.slot_depth
+            exposed = g.spine_z - g.edge_z - pose.slot_depth
             grasp = top_pinch(g, exposed, x=templates.default_pinch_x(g) + jitter["x"], f3_side=side,
                               depth=pinch_depth(g, exposed) * (1 + jitter["depth"]))
             preshape = templates.PINCH_PRESHAPE + jitter["preshape"] + np.zeros(3)
@@ -98,7 +95,7 @@ def sample_grasp(rng: np.random.Generator, placement: KnifePlacement, task: Task
     speeds = tuple(rng.uniform(*SPEED, size=3))
     strains = tuple(rng.uniform(*STRAIN, size=3))
     if task is Task.DELIVERY:
-        exposed = g.spine_z - g.edge_z - placement.slot_depth
+        exposed = g.spine_z - g.edge_z - pose.slot_depth
         preshape = rng.uniform(*PRESHAPE_PINCH) + rng.uniform(-PRESHAPE_SPREAD, PRESHAPE_SPREAD, size=3)
         grasp = top_pinch(g, exposed, x=rng.uniform(*pinch_x_range(g)), f3_side=int(rng.choice([-1, 1])),
                           depth=pinch_depth(g, exposed) * rng.uniform(*PINCH_DEPTH_SCALE))
@@ -110,7 +107,7 @@ def sample_grasp(rng: np.random.Generator, placement: KnifePlacement, task: Task
 
 def candidate_psi(slot: Slot, measured_grasp: np.ndarray) -> np.ndarray:
     """psi = (T, D, O, G) of a successful attempt, in the layout of :mod:`kbgrasp.psi`."""
-    psi = np.concatenate([task_code(slot.task), slot.knife.as_cm, yaw_quat(slot.yaw_deg), measured_grasp])
+    psi = np.concatenate([task_code(slot.task), slot.knife.as_cm, slot.placement.quat, measured_grasp])
     assert psi.shape == (PSI_WIDTH,)
     return psi
 
@@ -129,6 +126,7 @@ class SlotOutcome:
     seed: int
     attempts: list[Attempt] = field(default_factory=list)
     psi: np.ndarray | None = None  # (24,) the candidate, None if every attempt failed
+    physics: Physics = DEFAULT_PHYSICS
 
     @property
     def success(self) -> bool:
@@ -136,25 +134,24 @@ class SlotOutcome:
 
 
 def collect_slot(slot: Slot, seed: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS,
-                 record: bool = False, scene_config: SceneConfig | None = None) -> SlotOutcome:
+                 record: bool = False, physics: Physics = DEFAULT_PHYSICS) -> SlotOutcome:
     """Sample and execute grasps for ``slot`` until one succeeds or ``max_attempts`` ran.
 
     Args:
         record: keep each attempt's :class:`TrialLog` (for Rerun recordings).
-        scene_config: overrides the default scene settings (knife and yaw come from ``slot``).
+        physics: the simulator's settings (what is placed comes from ``slot``).
+
+    The scene is built once; each attempt is a :func:`~kbgrasp.sim.trial.run_trial` on it.
     """
     if max_attempts < 1:
         raise ValueError(f"max_attempts must be >= 1, got {max_attempts}")
-    config = scene_config or SceneConfig(slot.knife, slot.yaw_deg)
-    config = SceneConfig(slot.knife, slot.yaw_deg, config.timestep, config.noslip_iterations,
-                         config.impratio, config.friction_scale)
-    scene = build_scene(config)
+    scene = build_scene(slot.placement, physics)
     rng = slot_rng(seed, slot)
-    outcome = SlotOutcome(slot, seed)
+    outcome = SlotOutcome(slot, seed, physics=physics)
     for index in range(max_attempts):
-        grasp = sample_grasp(rng, scene.placement, slot.task, index)
-        log = TrialLog() if record else None
-        result = execute(scene, grasp, PROTOCOLS[slot.task], log=log)
+        grasp = sample_grasp(rng, scene.pose, slot.task, index)
+        trial = run_trial(scene, slot.task, grasp, record=record)
+        result, log = trial.result, trial.log
         outcome.attempts.append(Attempt(index, grasp.as_vector(), result, log))
         if result.success:
             outcome.psi = candidate_psi(slot, result.measured_grasp)

@@ -17,15 +17,16 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from kbgrasp.knowledge.collection import PROTOCOLS, Slot, candidate_psi
-from kbgrasp.sim.execution import TrialLog, TrialResult, execute
-from kbgrasp.sim.grasp import Grasp
+from kbgrasp.knowledge.collection import Slot, candidate_psi
+from kbgrasp.sim.execution import TrialLog, TrialResult
+from kbgrasp.sim.trial import run_trial
 from kbgrasp.knife.dims import KnifeDims
 from kbgrasp.psi import yaw_quat
-from kbgrasp.sim.scene import SceneConfig, build_scene
+from kbgrasp.sim.scene import DEFAULT_PHYSICS, Physics, Placement
 from kbgrasp.som import Codebook
 from kbgrasp.tasks import Task
 
@@ -40,9 +41,13 @@ class Query:
     yaw_deg: float
     task: Task
 
-    @property
+    @cached_property
     def slot(self) -> Slot:
         return Slot(self.knife, self.yaw_deg, self.task)
+
+    @property
+    def placement(self) -> Placement:
+        return self.slot.placement
 
 
 @dataclass
@@ -53,18 +58,16 @@ class ReplayTrial:
     result: TrialResult
     psi: np.ndarray | None  # (24,) the executed candidate, None on failure
     log: TrialLog | None = None
+    physics: Physics = DEFAULT_PHYSICS
 
 
-def execute_grasp(query: Query, grasp: np.ndarray, code: int, scene_config: SceneConfig | None = None,
+def execute_grasp(query: Query, grasp: np.ndarray, code: int, physics: Physics = DEFAULT_PHYSICS,
                   record: bool = False) -> ReplayTrial:
     """Execute one grasp vector G on the knife of ``query`` (runs in a worker)."""
-    base = scene_config or SceneConfig(query.knife)
-    config = SceneConfig(query.knife, query.yaw_deg, base.timestep, base.noslip_iterations, base.impratio,
-                         base.friction_scale)
-    log = TrialLog() if record else None
-    result = execute(build_scene(config), Grasp.from_vector(grasp), PROTOCOLS[query.task], log=log)
+    trial = run_trial(query.placement, query.task, grasp, physics, record=record)
+    result = trial.result
     psi = candidate_psi(query.slot, result.measured_grasp) if result.success else None
-    return ReplayTrial(query, code, np.asarray(grasp, dtype=float), result, psi, log)
+    return ReplayTrial(query, code, np.asarray(grasp, dtype=float), result, psi, trial.log, physics)
 
 
 def select(codebook: Codebook, query: Query) -> int:
@@ -76,14 +79,16 @@ Learner = Callable[[Codebook, list[np.ndarray]], Codebook]
 
 
 def learn_in_memory(codebook: Codebook, candidates: list[np.ndarray]) -> Codebook:
-    """Section V-B: each executed success updates the codebook, in trial order."""
+    """Section V-B: each executed success updates the codebook, in trial order (the one
+    learn loop; :class:`~kbgrasp.planner.learner.KnowledgeBaseLearner` runs it inside a
+    database transaction)."""
     for psi in candidates:
         codebook.update(psi)
     return codebook
 
 
 def replay(codebook: Codebook, queries: Sequence[Query], learn: Learner | None = learn_in_memory,
-           executor: Executor | None = None, scene_config: SceneConfig | None = None,
+           executor: Executor | None = None, physics: Physics = DEFAULT_PHYSICS,
            record: bool = False, perceive: Callable[[Query], Query] | None = None) -> Iterator[ReplayTrial]:
     """Grasp every query with the codebook's selection, yielding trials in query order.
 
@@ -98,7 +103,7 @@ def replay(codebook: Codebook, queries: Sequence[Query], learn: Learner | None =
     for start in range(0, len(queries), ROUND_SIZE):
         batch = queries[start:start + ROUND_SIZE]
         codes = [select(codebook, perceive(q) if perceive else q) for q in batch]
-        jobs = [(q, codebook.grasps[c].copy(), c, scene_config, record) for q, c in zip(batch, codes)]
+        jobs = [(q, codebook.grasps[c].copy(), c, physics, record) for q, c in zip(batch, codes)]
         trials = _run(jobs, executor)
         yield from trials
         successes = [t.psi for t in trials if t.psi is not None]

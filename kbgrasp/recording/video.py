@@ -16,7 +16,6 @@ import numpy as np
 
 from kbgrasp.sim.execution import TrialLog
 from kbgrasp.robot.spec import PALM_SITE
-from kbgrasp.sim.templates import robot_facing_side
 from kbgrasp.sim.scene import BOARD_GEOM, KNIFE_BODY, Scene
 
 DEFAULT_SIZE = (480, 360)  # [px] width, height
@@ -31,10 +30,8 @@ def camera_azimuth(scene: Scene) -> float:
     """[deg] a view of the knife's far side (the palm is on the side toward the robot),
     swung toward its tip: the fingers wrapping the knife and the blade are in sight, the
     arm is behind them."""
-    placement = scene.placement
-    yaw = np.radians(placement.yaw_deg)
-    side = robot_facing_side(placement.yaw_deg, placement.pos[:2])
-    normal = -side * np.array([-np.sin(yaw), np.cos(yaw)])  # the face away from the robot
+    side = scene.pose.robot_facing_side()
+    normal = -side * scene.placement.face_normal_xy  # the face away from the robot
     swing = -np.radians(CAMERA_SWING) * side
     toward = np.array([np.cos(swing) * normal[0] - np.sin(swing) * normal[1],
                        np.sin(swing) * normal[0] + np.cos(swing) * normal[1]])

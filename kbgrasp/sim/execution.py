@@ -324,7 +324,7 @@ def execute(scene: Scene, grasp: Grasp, protocol, approach_distance: float = 0.0
 
 
 def _reach_and_grasp(sim: Simulation, grasp: Grasp, approach_distance: float) -> None:
-    placement = sim.scene.placement
+    placement = sim.scene.pose
     rot = placement.rotation
     grasp_pos = placement.to_world(grasp.palm_pos)
     grasp_mat = rot @ grasp.palm_rotation

@@ -105,7 +105,7 @@ def delivery(sim: Simulation) -> None:
     require_hand_on(sim, "blade")
     monitor = SlipMonitor(sim)
     edge_z0 = sim.knife_pose()[0][2]
-    out_height = sim.scene.placement.slot_depth + OUT_OF_FOAM_MARGIN
+    out_height = sim.scene.pose.slot_depth + OUT_OF_FOAM_MARGIN
     touched: set[str] = set()
 
     def watch(t: float) -> None:

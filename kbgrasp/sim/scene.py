@@ -21,6 +21,7 @@ hand pads and knife, NoSlip iterations as configured, implicitfast at 2 ms.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import mujoco
@@ -70,29 +71,66 @@ def slot_depth(dims: KnifeDims) -> float:
 
 
 @dataclass(frozen=True)
-class SceneConfig:
-    """What varies between trials: the knife, its yaw and the solver settings."""
+class Placement:
+    """What is placed: a knife and its pose on the table.
+
+    In the paper's world the knife always stands on one spot (its yaw axis
+    ``KNIFE_DISTANCE`` ahead of the base); the yaw about the vertical is all that varies.
+    Degrees become a quaternion here, once (:attr:`quat`); everything that needs the
+    rotation or the side facing the robot asks the placement.
+    """
 
     knife: KnifeDims
     yaw_deg: float = 0.0
+
+    @cached_property
+    def quat(self) -> np.ndarray:
+        """(w, x, y, z) with w >= 0: the rotation about +z by the yaw (psi's O block)."""
+        return yaw_quat(self.yaw_deg)
+
+    @cached_property
+    def face_normal_xy(self) -> np.ndarray:
+        """The knife's +y face normal in the world's xy plane."""
+        yaw = np.radians(self.yaw_deg)
+        return np.array([-np.sin(yaw), np.cos(yaw)])
+
+    def robot_facing_side(self, knife_pos_xy: np.ndarray) -> int:
+        """+1 if the knife's +y face looks toward the robot base (the world origin), else -1."""
+        return 1 if float(self.face_normal_xy @ (-np.asarray(knife_pos_xy))) >= 0.0 else -1
+
+
+@dataclass(frozen=True)
+class Physics:
+    """The simulator's settings, apart from what is placed (models/README.md says why)."""
+
     timestep: float = 0.002  # [s]
     noslip_iterations: int = 3
     impratio: float = 10.0
     friction_scale: float = 1.0  # scales every friction coefficient (robustness studies)
 
 
-@dataclass(frozen=True)
-class KnifePlacement:
-    """Where the knife stands, in the world frame."""
+DEFAULT_PHYSICS = Physics()
 
+
+@dataclass(frozen=True)
+class KnifePose:
+    """Where the knife of a placement stands, in the world frame, resolved for its geometry."""
+
+    placement: Placement
     geometry: KnifeGeometry
-    yaw_deg: float
     pos: np.ndarray  # bbox centre [m]
-    quat: np.ndarray  # (w, x, y, z), rotation about +z by yaw
     foam_top: float  # [m] above the table
     slot_depth: float  # [m]
 
     @property
+    def yaw_deg(self) -> float:
+        return self.placement.yaw_deg
+
+    @property
+    def quat(self) -> np.ndarray:
+        return self.placement.quat
+
+    @cached_property
     def rotation(self) -> np.ndarray:
         mat = np.zeros(9)
         mujoco.mju_quat2Mat(mat, self.quat)
@@ -101,14 +139,19 @@ class KnifePlacement:
     def to_world(self, point_in_knife: np.ndarray) -> np.ndarray:
         return self.pos + self.rotation @ np.asarray(point_in_knife, dtype=float)
 
+    def robot_facing_side(self) -> int:
+        """+1 if the knife's +y face looks toward the robot base, else -1."""
+        return self.placement.robot_facing_side(self.pos[:2])
+
 
 @dataclass
 class Scene:
     """A compiled scene and where its parts are."""
 
-    config: SceneConfig
+    placement: Placement
+    physics: Physics
     model: mujoco.MjModel
-    placement: KnifePlacement
+    pose: KnifePose
     knife_geom_ids: dict[str, tuple[int, ...]] = field(default_factory=dict)  # by part
 
     def set_board_collision(self, on: bool) -> None:
@@ -128,19 +171,20 @@ class Scene:
         return data
 
 
-def place_knife(dims: KnifeDims, yaw_deg: float) -> KnifePlacement:
+def place_knife(placement: Placement) -> KnifePose:
+    """Resolve a placement: the knife's geometry, and where its bbox centre and the foam are."""
+    dims = placement.knife
     geometry = build_knife(dims)
     depth = slot_depth(dims)
     handle_above_edge = geometry.handle_center[2] - geometry.edge_z
     foam_top = max(MIN_FOAM_HEIGHT, HANDLE_HEIGHT - handle_above_edge + depth)
-    quat = yaw_quat(yaw_deg)
     heel_x = geometry.blade_x[0]
     rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, quat)
+    mujoco.mju_quat2Mat(rot, placement.quat)
     # The yaw axis through the heel: bbox centre = axis point - R (heel_x, 0, 0).
     centre_z = foam_top - depth - geometry.edge_z
     pos = np.array([KNIFE_DISTANCE, 0.0, centre_z]) - rot.reshape(3, 3) @ np.array([heel_x, 0.0, 0.0])
-    return KnifePlacement(geometry, yaw_deg, pos, quat, foam_top, depth)
+    return KnifePose(placement, geometry, pos, foam_top, depth)
 
 
 def _add_table(world: mujoco.MjsBody) -> None:
@@ -151,17 +195,17 @@ def _add_table(world: mujoco.MjsBody) -> None:
                    pos=[0, 0, -0.75], rgba=[0.3, 0.32, 0.35, 1])
 
 
-def _add_foam(world: mujoco.MjsBody, placement: KnifePlacement) -> list[mujoco.MjsGeom]:
+def _add_foam(world: mujoco.MjsBody, pose: KnifePose) -> list[mujoco.MjsGeom]:
     """Foam base in the knife's yaw frame: a block under the slot bottom and two walls."""
-    g = placement.geometry
+    g = pose.geometry
     x0 = g.bolster_x[1] + FOAM_END_GAP
     # The foam ends where the edge starts to curve up: the straight edge is what sits in it,
     # and the curved strips' walls would only add contacts (36 instead of 12 per step).
     x1 = g.straight_edge_x[1] - 0.001
     gap = g.blade_thickness - 2 * SLOT_SQUEEZE
-    bottom = placement.foam_top - placement.slot_depth
-    foam = world.add_body(name="foam", pos=placement.to_world([0.5 * (x0 + x1), 0.0, 0.0]) * [1, 1, 0],
-                          quat=placement.quat)
+    bottom = pose.foam_top - pose.slot_depth
+    foam = world.add_body(name="foam", pos=pose.to_world([0.5 * (x0 + x1), 0.0, 0.0]) * [1, 1, 0],
+                          quat=pose.quat)
     half_x = 0.5 * (x1 - x0)
     rgba = [0.85, 0.85, 0.6, 1]
     geoms = [foam.add_geom(name="foam_base", type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -170,88 +214,89 @@ def _add_foam(world: mujoco.MjsBody, placement: KnifePlacement) -> list[mujoco.M
     for side, name in ((1, "foam_wall_left"), (-1, "foam_wall_right")):
         geoms.append(foam.add_geom(
             name=name, type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[half_x, wall_half_y, 0.5 * placement.slot_depth],
-            pos=[0, side * (0.5 * gap + wall_half_y), bottom + 0.5 * placement.slot_depth], rgba=rgba))
+            size=[half_x, wall_half_y, 0.5 * pose.slot_depth],
+            pos=[0, side * (0.5 * gap + wall_half_y), bottom + 0.5 * pose.slot_depth], rgba=rgba))
     return geoms
 
 
-def _add_board(world: mujoco.MjsBody, placement: KnifePlacement) -> mujoco.MjsGeom:
+def _add_board(world: mujoco.MjsBody, pose: KnifePose) -> mujoco.MjsGeom:
     """The cutting board, along the blade from 12 mm past the bolster to 2 cm past the tip."""
-    g = placement.geometry
+    g = pose.geometry
     x0, x1 = g.bolster_x[1] + 0.012, g.blade_x[1] + 0.02
-    top = placement.foam_top - placement.slot_depth + CUT_LIFT - BOARD_DROP
-    centre = placement.to_world([0.5 * (x0 + x1), 0.0, 0.0]) * [1, 1, 0] + [0, 0, top - BOARD_HALF[2]]
-    board = world.add_body(name="board", pos=centre, quat=placement.quat)
+    top = pose.foam_top - pose.slot_depth + CUT_LIFT - BOARD_DROP
+    centre = pose.to_world([0.5 * (x0 + x1), 0.0, 0.0]) * [1, 1, 0] + [0, 0, top - BOARD_HALF[2]]
+    board = world.add_body(name="board", pos=centre, quat=pose.quat)
     return board.add_geom(name=BOARD_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
                           size=[0.5 * (x1 - x0), BOARD_HALF[1], BOARD_HALF[2]], rgba=[0.76, 0.6, 0.42, 1],
                           friction=BOARD_FRICTION, priority=1, contype=0, conaffinity=0)
 
 
-def build_scene_spec(config: SceneConfig) -> tuple[mujoco.MjSpec, KnifePlacement]:
+def build_scene_spec(placement: Placement, physics: Physics = DEFAULT_PHYSICS) -> tuple[mujoco.MjSpec, KnifePose]:
     """The scene as an MjSpec (not compiled), and where the knife stands."""
     spec = wam_bhand_spec()  # the robot at the world origin; the scene is built around it
     spec.modelname = "kbgrasp_knife_scene"
     opt = spec.option
-    opt.timestep = config.timestep
+    opt.timestep = physics.timestep
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    opt.impratio = config.impratio
-    opt.noslip_iterations = config.noslip_iterations
+    opt.impratio = physics.impratio
+    opt.noslip_iterations = physics.noslip_iterations
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 720
     spec.worldbody.add_light(name="top", pos=[0.5, 0, 2.0], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8])
     spec.worldbody.add_camera(name="overview", pos=[1.6, -1.0, 0.9], xyaxes=[0.53, 0.85, 0, -0.3, 0.19, 0.93])
 
-    placement = place_knife(config.knife, config.yaw_deg)
+    pose = place_knife(placement)
     _add_table(spec.worldbody)
-    scenery = _add_foam(spec.worldbody, placement) + [spec.geom("table"), spec.geom("floor")]
+    scenery = _add_foam(spec.worldbody, pose) + [spec.geom("table"), spec.geom("floor")]
     for geom in scenery:
         geom.contype, geom.conaffinity = OBJECT_CONTYPE, SCENERY_CONAFFINITY
-    _add_board(spec.worldbody, placement)
+    _add_board(spec.worldbody, pose)
     for geom in scenery[:3]:  # foam: its values win against the knife's (priority)
         geom.priority = 1
-        geom.friction = np.array(FOAM_FRICTION) * [config.friction_scale, 1, 1]
+        geom.friction = np.array(FOAM_FRICTION) * [physics.friction_scale, 1, 1]
         geom.solref = FOAM_SOLREF
         geom.solimp = FOAM_SOLIMP
 
-    knife = knife_spec(placement.geometry)
-    spec.attach(knife, frame=spec.worldbody.add_frame(pos=placement.pos, quat=placement.quat),
+    knife = knife_spec(pose.geometry)
+    spec.attach(knife, frame=spec.worldbody.add_frame(pos=pose.pos, quat=pose.quat),
                 prefix=KNIFE_PREFIX)
-    for box in placement.geometry.collision:
+    for box in pose.geometry.collision:
         geom = spec.geom(KNIFE_PREFIX + box.name)
         geom.contype, geom.conaffinity = OBJECT_CONTYPE, KNIFE_CONAFFINITY
         geom.condim = 6
-        geom.friction = np.array(KNIFE_FRICTION) * [config.friction_scale, 1, 1]
+        geom.friction = np.array(KNIFE_FRICTION) * [physics.friction_scale, 1, 1]
 
-    if config.friction_scale != 1.0:
+    if physics.friction_scale != 1.0:
         for geom in spec.geoms:
             if geom.name.startswith("hand/") and geom.contype:
-                geom.friction = np.array(geom.friction) * [config.friction_scale, 1, 1]
-    return spec, placement
+                geom.friction = np.array(geom.friction) * [physics.friction_scale, 1, 1]
+    return spec, pose
 
 
 DEFAULT_SCENE_FILE = SCENES_DIR / "knife_scene.xml"
 DEFAULT_SCENE_KNIFE = "train-1"
 
 
-def write_scene_xml(path: Path = DEFAULT_SCENE_FILE, config: SceneConfig | None = None) -> Path:
+def write_scene_xml(path: Path = DEFAULT_SCENE_FILE, placement: Placement | None = None) -> Path:
     """Write a scene as a standalone MJCF file (the knife mesh inline), e.g. for
     ``python -m mujoco.viewer --mjcf scenes/knife_scene.xml``."""
-    config = config or SceneConfig(PRESETS[DEFAULT_SCENE_KNIFE], 0.0)
-    spec, _ = build_scene_spec(config)
+    placement = placement or Placement(PRESETS[DEFAULT_SCENE_KNIFE], 0.0)
+    spec, _ = build_scene_spec(placement)
     spec.compile()
     header = (
-        f"<!-- Generated by kbgrasp.sim.scene.write_scene_xml: knife {knife_label(config.knife)} at yaw "
-        f"{config.yaw_deg:g} deg; do not edit (run scripts/make_models.py). -->\n"
+        f"<!-- Generated by kbgrasp.sim.scene.write_scene_xml: knife {knife_label(placement.knife)} at yaw "
+        f"{placement.yaw_deg:g} deg; do not edit (run scripts/make_models.py). -->\n"
     )
     path.write_text(header + spec.to_xml())
     return path
 
 
-def build_scene(config: SceneConfig) -> Scene:
-    spec, placement = build_scene_spec(config)
+def build_scene(placement: Placement, physics: Physics = DEFAULT_PHYSICS) -> Scene:
+    """Compile the scene of ``placement`` under ``physics``."""
+    spec, pose = build_scene_spec(placement, physics)
     model = spec.compile()
     parts: dict[str, list[int]] = {}
-    for box in placement.geometry.collision:
+    for box in pose.geometry.collision:
         parts.setdefault(box.part, []).append(model.geom(KNIFE_PREFIX + box.name).id)
-    return Scene(config, model, placement, {k: tuple(v) for k, v in parts.items()})
+    return Scene(placement, physics, model, pose, {k: tuple(v) for k, v in parts.items()})

@@ -13,22 +13,18 @@ from dataclasses import dataclass
 from kbgrasp.sim import protocols
 from kbgrasp.sim.execution import TrialResult, execute
 from kbgrasp.sim.grasp import Grasp
-from kbgrasp.sim.templates import robot_facing_side, side_wrap, top_pinch
+from kbgrasp.sim.templates import side_wrap, top_pinch
 from kbgrasp.knife.dims import KnifeDims
-from kbgrasp.sim.scene import KnifePlacement, SceneConfig, build_scene
+from kbgrasp.sim.scene import DEFAULT_PHYSICS, KnifePose, Physics, Placement, build_scene
 from kbgrasp.tasks import Task
 
-DEFAULT_KNIVES = ("train-1", "train-3", "train-6")
-DEFAULT_YAWS = (0.0, 90.0, 180.0, 270.0)
-
-
-def scripted_grasp(placement: KnifePlacement, task: Task) -> Grasp:
+def scripted_grasp(pose: KnifePose, task: Task) -> Grasp:
     """The task's template grasp with default parameters for this knife and yaw."""
-    geometry = placement.geometry
+    geometry = pose.geometry
     if task is Task.DELIVERY:
-        exposed = geometry.spine_z - geometry.edge_z - placement.slot_depth
+        exposed = geometry.spine_z - geometry.edge_z - pose.slot_depth
         return top_pinch(geometry, exposed)
-    return side_wrap(geometry, robot_facing_side(placement.yaw_deg, placement.pos[:2]))
+    return side_wrap(geometry, pose.robot_facing_side())
 
 
 @dataclass(frozen=True)
@@ -40,12 +36,12 @@ class SmokeTrial:
 
 
 def run_smoke(knives: Iterable[KnifeDims], yaws: Iterable[float], tasks: Iterable[Task],
-              noslip_iterations: int = SceneConfig.noslip_iterations) -> Iterator[SmokeTrial]:
+              noslip_iterations: int = DEFAULT_PHYSICS.noslip_iterations) -> Iterator[SmokeTrial]:
     """Run the scripted grasp for every knife x yaw x task, yielding each trial as it ends."""
     tasks = list(tasks)
     for knife in knives:
         for yaw in yaws:
-            scene = build_scene(SceneConfig(knife, yaw, noslip_iterations=noslip_iterations))
+            scene = build_scene(Placement(knife, yaw), Physics(noslip_iterations=noslip_iterations))
             for task in tasks:
-                grasp = scripted_grasp(scene.placement, task)
+                grasp = scripted_grasp(scene.pose, task)
                 yield SmokeTrial(knife, yaw, task, execute(scene, grasp, protocols.smoke))

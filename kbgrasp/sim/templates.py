@@ -72,13 +72,6 @@ def top_pinch(geometry: KnifeGeometry, exposed: float, x: float | None = None, f
     return Grasp((preshape,) * 3, (speed,) * 3, pos, tuple(quat), (strain,) * 3)
 
 
-def robot_facing_side(yaw_deg: float, knife_pos_xy: np.ndarray) -> int:
-    """+1 if the knife's +y face looks toward the robot base (the world origin), else -1."""
-    yaw = np.radians(yaw_deg)
-    normal = np.array([-np.sin(yaw), np.cos(yaw)])  # knife +y in the world
-    return 1 if float(normal @ (-np.asarray(knife_pos_xy))) >= 0.0 else -1
-
-
 def wrap_x_range(geometry: KnifeGeometry) -> tuple[float, float]:
     """Palm x [m] for which F1/F2 stay on the handle and clear the bolster."""
     low = geometry.handle_x[0] + FINGER_HALF_SPAN

@@ -1,0 +1,218 @@
+"""The main job: collect -> build -> replay the novel knives -> evaluate -> ``report.md``.
+
+Every step is a library call (the same ones the subcommands make); the report then
+pictures a few replay trials, re-executed from their JSON rows: stills, MP4s and the
+Rerun viewer's own headless screenshot.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from kbgrasp.errors import UserError
+from kbgrasp.evaluation.experiments import Sizes, evaluate
+from kbgrasp.evaluation.report import evaluation_tables
+from kbgrasp.knife.dims import NOVEL_KNIVES, PRESETS, TRAINING_KNIVES, TRAINING_YAWS_DEG
+from kbgrasp.knowledge.collect import build_slots, collect
+from kbgrasp.knowledge.store import KnowledgeBase, check_database_path
+from kbgrasp.planner.build import NetworkParameters, build_codebook, DEFAULT_NAME
+from kbgrasp.planner.replay import Query
+from kbgrasp.planner.session import reexecute, replay_knowledge_base, trial_id
+from kbgrasp.tasks import Task
+from kbgrasp.workers import spawn_executor
+
+
+def run_evaluation(db: Path, sizes: Sizes, seed: int, workers: int, codebook: str, out: Path,
+                   json_path: Path | None = None) -> tuple[dict[str, Any], str, Path]:
+    """``kbgrasp evaluate``: every experiment on a read-only knowledge base, written to
+    ``out/evaluation.json`` (or ``json_path``) and ``out/evaluation.md``.
+    Returns (the result, its tables as markdown, the JSON's path)."""
+    with KnowledgeBase.open(db, readonly=True) as kb:
+        if kb.count("candidates") == 0:  # refuse before any work
+            raise UserError(f"{db} holds no grasp candidates; run kbgrasp collect first")
+        kb.load_built_codebook(codebook)
+        executor = spawn_executor(workers) if workers > 1 else None
+        try:
+            result = evaluate(kb, sizes, seed, executor, codebook)
+        finally:
+            if executor is not None:
+                executor.shutdown(cancel_futures=True)
+    result["timing"]["workers"] = workers
+    tables = evaluation_tables(result)
+    json_path = json_path or out / "evaluation.json"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(result, indent=1) + "\n")
+        (out / "evaluation.md").write_text("# Evaluation\n\n" + tables + "\n")
+    except OSError as exc:
+        raise UserError(f"cannot write the results: {exc}") from None
+    return result, tables, json_path
+
+
+def check_demo_dir(out: Path, seed: int) -> Path:
+    """Refuse an unusable output directory, or a knowledge base there made with another
+    seed or not ours, before any work. Returns the knowledge base's path."""
+    from kbgrasp.files import check_output
+
+    check_output(out, "--out", directory=True)
+    db = out / "kb.sqlite"
+    if db.exists():
+        check_database_path(db, must_exist=True)
+        with KnowledgeBase.open(db, readonly=True) as kb:
+            if kb.seed is not None and kb.seed != seed:
+                raise UserError(f"{db} holds a collection made with --seed {kb.seed}, not {seed}; "
+                                "use that seed, or another --out")
+    return db
+
+
+def run_demo(out: Path, seed: int = 0, workers: int = 1,
+             say: Callable[[str], None] = print) -> Path | None:
+    """The whole pipeline into ``out``; the report's path, or None if the collection was
+    interrupted (its finished slots are kept; a rerun resumes)."""
+    db = check_demo_dir(out, seed)
+    out.mkdir(parents=True, exist_ok=True)
+    steps: dict[str, float] = {}
+    started = time.perf_counter()
+
+    t = _step(say, "collect: the 432 candidates (finished slots are kept)")
+    slots = build_slots([PRESETS[k] for k in TRAINING_KNIVES], TRAINING_YAWS_DEG, list(Task))
+    summary = collect(db, slots, seed, workers=workers)
+    steps["collect"] = time.perf_counter() - t
+    if summary["run"]["interrupted"]:
+        return None
+    sl = summary["slots"]
+    collect_status = 0 if sl["exhausted"] == 0 else 1
+    say(f"{sl['finished']}/{sl['requested']} slots finished: {sl['candidates']} candidates "
+        f"({summary['run']['slots_run']} run now)")
+
+    t = _step(say, "build: the codebook")
+    with KnowledgeBase.open(db) as kb:
+        _, built = build_codebook(kb, NetworkParameters(), DEFAULT_NAME)
+    say(f"built codebook {DEFAULT_NAME!r} from {built.candidates} candidates: {built.layers['grasp']} codes")
+    steps["build"] = time.perf_counter() - t
+
+    t = _step(say, "replay: novel-1..3 x 36 yaws x 2 tasks, with updates")
+    rrd, replay_json = out / "replay.rrd", out / "replay.json"
+    for old in (rrd, replay_json):  # this run's trials replace the last run's
+        old.unlink(missing_ok=True)
+    queries = [Query(PRESETS[k], y, task) for k in NOVEL_KNIVES for y in TRAINING_YAWS_DEG for task in Task]
+    replayed = replay_knowledge_base(db, DEFAULT_NAME, queries, True, workers, rrd)
+    replay_json.write_text(json.dumps({"trials": replayed["trials"], "summary": replayed["summary"]}, indent=2))
+    s = replayed["summary"]
+    say(f"{s['successes']}/{s['trials']} trials succeeded; {replayed['updates']} updates stored")
+    steps["replay"] = time.perf_counter() - t
+
+    t = _step(say, "evaluate: baselines, generalization, robustness, learning curve")
+    _, tables, _ = run_evaluation(db, Sizes(), seed, workers, DEFAULT_NAME, out / "evaluation")
+    say(tables)
+    steps["evaluate"] = time.perf_counter() - t
+
+    t = _step(say, "report: plots, stills, videos, Rerun screenshot")
+    media = make_media(replayed["trials"], out)
+    steps["media"] = time.perf_counter() - t
+    steps["total"] = time.perf_counter() - started
+
+    from kbgrasp.evaluation.report import write_report
+
+    with KnowledgeBase.open(db, readonly=True) as kb:
+        counts = {table: kb.count(table) for table in ("slots", "attempts", "candidates")}
+    info: dict[str, Any] = {"seed": seed, "workers": workers, "cpus": os.cpu_count(),
+                            "collect_status": collect_status, "steps_s": steps, "knowledge_base": counts}
+    return write_report(out, info, media)
+
+
+def _step(say: Callable[[str], None], title: str) -> float:
+    say(f"\n== {title}")
+    return time.perf_counter()
+
+
+# -- media: stills, videos and a Rerun screenshot of replay trials ------------------------------------
+
+
+def pick_showcase(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The trials the report shows: a tool-use and a delivery success (on different knives
+    where possible), and the first failure if there is one."""
+    picked: list[dict[str, Any]] = []
+    for task in ("tool-use", "delivery"):
+        ok = [r for r in rows if r["success"] and r["task"] == task]
+        other = [r for r in ok if all(r["name"] != p["name"] for p in picked)]
+        if ok:
+            picked.append((other or ok)[0])
+    failures = [r for r in rows if not r["success"]]
+    return picked + failures[:1]
+
+
+def stage_ends(stages: list[str]) -> list[int]:
+    """The last log sample of each stage, in order."""
+    return [i for i in range(len(stages)) if i + 1 == len(stages) or stages[i + 1] != stages[i]]
+
+
+def make_media(rows: list[dict[str, Any]], out: Path) -> dict[str, Any]:
+    """Stills (PNG strips), MP4s and a Rerun viewer screenshot of the showcase trials, into
+    ``out/img`` and ``out/video``; what was made, for the report."""
+    from kbgrasp.evaluation.report import still_strip
+    from kbgrasp.recording.trials import scene_of
+    from kbgrasp.recording.video import render_frames, render_trial
+
+    img, video = out / "img", out / "video"
+    img.mkdir(exist_ok=True)
+    video.mkdir(exist_ok=True)
+    shown = []
+    for row in pick_showcase(rows):
+        trial = reexecute(row)
+        tid = trial_id(trial)
+        scene = scene_of(trial.query.placement, trial.physics)
+        ends = stage_ends(trial.log.stage)
+        frames = render_frames(scene, trial.log, indices=ends)
+        labels = [f"{trial.log.stage[i]} end, t = {trial.log.time[i]:.2f} s" for i in ends]
+        strip = still_strip(frames, labels, img / f"stills_{tid}.png",
+                            f"{tid}: {'success' if trial.result.success else trial.result.reason}")
+        mp4 = render_trial(scene, trial.log, video / f"{tid}.mp4")
+        shown.append({"row": row, "trial_id": tid, "stills": strip, "mp4": mp4,
+                      "same_outcome": trial.result.success == row["success"]
+                      and (row["success"] or trial.result.reason == row["failure_reason"]),
+                      "log": trial.log, "trial": trial})
+    showcase = record_showcase(shown, out / "showcase.rrd")
+    return {"shown": shown, "showcase_rrd": showcase,
+            "screenshot": rerun_screenshot(showcase, shown, img / "rerun_viewer.png")}
+
+
+def record_showcase(shown: list[dict[str, Any]], path: Path) -> Path | None:
+    """The pictured trials again in a small .rrd of their own (the same trial ids as in
+    replay.rrd): the viewer opens it in seconds, where the full replay.rrd is ~120 MB."""
+    from kbgrasp.planner.session import replay_info
+    from kbgrasp.recording.trials import TrialRecorder
+
+    if not shown:
+        return None
+    path.unlink(missing_ok=True)
+    recorder = TrialRecorder(path, resume=False)
+    try:
+        for item in shown:
+            trial = item["trial"]
+            recorder.log(item["trial_id"], trial.query.placement, trial.physics, trial.log, trial.result,
+                         replay_info(trial))
+    finally:
+        recorder.close()
+    return path
+
+
+def rerun_screenshot(rrd: Path | None, shown: list[dict[str, Any]], png: Path) -> dict[str, Any]:
+    """The Rerun viewer's own headless screenshot of the first showcase trial half way through
+    its lift; a note instead when the viewer cannot run (no Vulkan, ...)."""
+    from kbgrasp.recording.trials import scene_of
+    from kbgrasp.recording.viewer import viewer_screenshot
+
+    if not shown:
+        return {"png": None, "note": "no recorded trial to show"}
+    first = shown[0]
+    log = first["log"]
+    lift = [i for i, s in enumerate(log.stage) if s == "lift"] or list(range(len(log.time)))
+    at = log.time[lift[len(lift) // 2]]
+    trial = first["trial"]
+    return viewer_screenshot(rrd, first["trial_id"], at, scene_of(trial.query.placement, trial.physics).model, png)

@@ -1,0 +1,49 @@
+"""How much an evaluation runs: the sizes of its experiments (light to import: the
+command line shows the defaults without loading the simulator)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from kbgrasp.knife.dims import NOVEL_KNIVES, PRESETS, TRAINING_YAWS_DEG, KnifeDims
+from kbgrasp.tasks import Task
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """How much each experiment runs (docs/evaluation.md has the defaults' cost)."""
+
+    knives: tuple[KnifeDims, ...] = tuple(PRESETS[k] for k in NOVEL_KNIVES)
+    yaws: tuple[float, ...] = TRAINING_YAWS_DEG
+    tasks: tuple[Task, ...] = tuple(Task)
+    off_grid_offset_deg: float = 5.0
+    sweep_knives: int = 10  # random knives inside the training box, and as many outside it
+    sweep_yaws: int = 4  # random yaws per sweep knife
+    margin: float = 0.15  # how far beyond the training box the outside knives may go (fraction)
+    robust_stride: int = 1  # robustness runs every robust_stride-th yaw of the comparison
+    dims_noise_cm: float = 0.5
+    yaw_noise_deg: float = 5.0
+    frictions: tuple[float, ...] = (0.8, 1.2)
+    timestep: float = 0.001  # [s], half the default
+    curve_block: int = 24  # trials per learning-curve block
+    curve_orders: int = 3  # seeded random orders of the learning curve
+
+    def __post_init__(self) -> None:
+        for name in ("sweep_knives", "sweep_yaws", "curve_orders"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0")
+        if self.robust_stride < 1 or self.curve_block < 1:
+            raise ValueError("robust_stride and curve_block must be >= 1")
+        if not (self.knives and self.yaws and self.tasks):
+            raise ValueError("the comparison needs at least one knife, yaw and task")
+        if self.margin < 0 or self.dims_noise_cm < 0 or self.yaw_noise_deg < 0:
+            raise ValueError("margin and noise levels must be >= 0")
+        if self.timestep <= 0 or any(f <= 0 for f in self.frictions):
+            raise ValueError("timestep and friction scales must be > 0")
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["knives"] = [list(k.as_cm) for k in self.knives]
+        d["tasks"] = [t.value for t in self.tasks]
+        return d

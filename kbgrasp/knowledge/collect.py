@@ -1,0 +1,185 @@
+"""The collection run: every requested slot executed (resuming what the knowledge base
+already holds) in a process pool, each outcome written by this process alone.
+
+Slots run in spawned worker processes (no forked MuJoCo or thread state); each returns
+its :class:`~kbgrasp.knowledge.collection.SlotOutcome`, and the driver is the only writer
+of the database (one transaction per slot) and of the ``.rrd`` file. A slot's attempts
+depend only on the seed and the slot (:func:`~kbgrasp.knowledge.collection.slot_rng`),
+and exports are sorted, so the result does not depend on the worker count or on resumes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import re
+import time
+from collections import Counter
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from kbgrasp.knife.dims import KnifeDims, knife_label
+from kbgrasp.knowledge.collection import DEFAULT_MAX_ATTEMPTS, Slot, SlotOutcome, collect_slot
+from kbgrasp.knowledge.store import KnowledgeBase, SlotStatus
+from kbgrasp.tasks import Task
+from kbgrasp.workers import spawn_pool
+
+
+def build_slots(knives: Sequence[KnifeDims], yaws: Sequence[float], tasks: Sequence[Task]) -> list[Slot]:
+    """Every (knife, yaw, task) in the given order, duplicates (same key) dropped."""
+    seen: dict[str, Slot] = {}
+    for knife in knives:
+        for yaw in yaws:
+            for task in tasks:
+                slot = Slot(knife, float(yaw), Task(task))
+                seen.setdefault(slot.key, slot)
+    return list(seen.values())
+
+
+def is_finished(status: SlotStatus | None, max_attempts: int) -> bool:
+    """A slot is done when it has a candidate, or failed after at least ``max_attempts``."""
+    return status is not None and (status.success or status.attempts >= max_attempts)
+
+
+def _run_slot(job: tuple[Slot, int, int, bool]) -> SlotOutcome:
+    slot, seed, max_attempts, record = job
+    return collect_slot(slot, seed, max_attempts=max_attempts, record=record)
+
+
+def run_slots(slots: Sequence[Slot], seed: int, max_attempts: int, workers: int,
+              record: bool = False) -> Iterator[SlotOutcome]:
+    """Outcomes of ``slots`` as they finish (any order). Close the iterator (or let an
+    exception pass through it) and the pool is terminated."""
+    jobs = [(slot, seed, max_attempts, record) for slot in slots]
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            yield _run_slot(job)
+        return
+    pool = spawn_pool(min(workers, len(jobs)))
+    try:
+        yield from pool.imap_unordered(_run_slot, jobs, chunksize=1)
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
+
+
+def trial_id(slot: Slot, attempt: int) -> str:
+    """The timeline name of one attempt in the .rrd, e.g. ``train-1_yaw30_delivery_a0``."""
+    return f"{knife_label(slot.knife)}_yaw{slot.yaw_deg:g}_{slot.task.value}_a{attempt}"
+
+
+def record_outcome(recorder, outcome: SlotOutcome, seed: int) -> None:
+    """Log every attempt of a slot that the recording does not hold yet."""
+    from kbgrasp.recording.trials import trial_info
+
+    slot = outcome.slot
+    for attempt in outcome.attempts:
+        info = trial_info(slot.placement, slot.task, seed=seed, attempt=attempt.index,
+                          **{"commanded G": attempt.grasp})
+        recorder.log(trial_id(slot, attempt.index), slot.placement, outcome.physics, attempt.log,
+                     attempt.result, info)
+
+
+_NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
+
+
+def reason_pattern(reason: str) -> str:
+    """A failure reason with its numbers masked, so alike failures count together."""
+    return _NUMBER.sub("#", reason)
+
+
+def summarize(kb: KnowledgeBase, slots: Sequence[Slot], max_attempts: int) -> dict[str, Any]:
+    """Figures over the requested slots as the database has them now."""
+    finished = kb.finished_slots()
+    keys = [s.key for s in slots]
+    mine = {k: finished[k] for k in keys if k in finished}
+    done = {k: v for k, v in mine.items() if is_finished(v, max_attempts)}
+    rows = kb.attempt_rows(mine)
+    n_attempts = len(rows)
+    successes = sum(r["success"] for r in rows)
+    per_slot = [v.attempts for v in mine.values()]
+    failed = [r for r in rows if not r["success"]]
+    by_stage = Counter(r["stage"] for r in failed)
+    by_reason = Counter(f"{r['stage']}: {reason_pattern(r['reason'])}" for r in failed)
+    wall = sum(r["wall_time"] for r in rows)
+    step = sum(r["step_time"] for r in rows)
+    return {
+        "database": str(kb.path),
+        "seed": kb.seed,
+        "max_attempts": max_attempts,
+        "slots": {
+            "requested": len(keys),
+            "finished": len(done),
+            "candidates": sum(v.success for v in mine.values()),
+            "exhausted": sum(not v.success for v in done.values()),
+            "unfinished": len(keys) - len(done),
+        },
+        "attempts": {
+            "total": n_attempts,
+            "successes": successes,
+            "success_rate": successes / n_attempts if n_attempts else None,
+            "per_slot_mean": sum(per_slot) / len(per_slot) if per_slot else None,
+            "per_slot_max": max(per_slot) if per_slot else None,
+            "per_slot_histogram": {str(k): v for k, v in sorted(Counter(per_slot).items())},
+        },
+        "failures_by_stage": dict(sorted(by_stage.items(), key=lambda kv: (-kv[1], kv[0]))),
+        "failure_reasons": dict(sorted(by_reason.items(), key=lambda kv: (-kv[1], kv[0]))),
+        "trial_time": {
+            "sim_s": sum(r["sim_time"] for r in rows),
+            "wall_s": wall,
+            "mj_step_s": step,
+            "mj_step_fraction": step / wall if wall else None,
+        },
+    }
+
+
+def collect(db: Path, slots: Sequence[Slot], seed: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+            workers: int = 1, rrd: Path | None = None,
+            progress: Callable[[int, int, dict[str, int]], None] | None = None) -> dict[str, Any]:
+    """Run every slot of ``slots`` that ``db`` has not finished, store each outcome, and
+    return the summary (:func:`summarize`, plus ``run``: what this run did).
+
+    ``progress(done, total, run)`` is called once before the first slot and after each.
+    A Ctrl-C stops at the next slot boundary: every finished slot is kept, and the summary
+    says ``run["interrupted"]``.
+    """
+    started = time.perf_counter()
+    with KnowledgeBase.open(db, create=True) as kb:
+        kb.bind_seed(seed)
+        finished = kb.finished_slots()
+        todo = [s for s in slots if not is_finished(finished.get(s.key), max_attempts)]
+        run = {"workers": workers, "slots_run": 0, "slots_skipped": len(slots) - len(todo),
+               "attempts_run": 0, "successes_run": 0, "interrupted": False}
+        recorder = None
+        if rrd is not None and todo:
+            from kbgrasp.recording.trials import TrialRecorder
+
+            recorder = TrialRecorder(rrd)
+        if progress:
+            progress(run["slots_skipped"], len(slots), run)
+        try:
+            with contextlib.closing(run_slots(todo, seed, max_attempts, workers,
+                                              record=recorder is not None)) as outcomes:
+                for outcome in outcomes:
+                    kb.record_slot(outcome, max_attempts)
+                    if recorder is not None:
+                        record_outcome(recorder, outcome, seed)
+                    run["slots_run"] += 1
+                    run["attempts_run"] += len(outcome.attempts)
+                    run["successes_run"] += int(outcome.success)
+                    if progress:
+                        progress(run["slots_skipped"] + run["slots_run"], len(slots), run)
+        except KeyboardInterrupt:
+            run["interrupted"] = True
+        finally:
+            if recorder is not None:
+                recorder.close()
+        wall = time.perf_counter() - started
+        run["wall_s"] = wall
+        run["trials_per_s"] = run["attempts_run"] / wall if run["attempts_run"] else None
+        summary = summarize(kb, slots, max_attempts)
+    summary["run"] = run
+    return summary

@@ -1,0 +1,24 @@
+"""Learning into the knowledge base: a replay round's successes update the stored codebook."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kbgrasp.knowledge.store import KnowledgeBase
+from kbgrasp.planner.replay import learn_in_memory
+from kbgrasp.som import Codebook
+
+
+class KnowledgeBaseLearner:
+    """Learns a round's successes into the stored codebook, atomically (no update is lost
+    when another replay process updates the same codebook at the same time)."""
+
+    def __init__(self, kb: KnowledgeBase, name: str) -> None:
+        self.kb, self.name = kb, name
+        self.updates = 0
+
+    def __call__(self, _codebook: Codebook, candidates: list[np.ndarray]) -> Codebook:
+        updated, _ = self.kb.update_codebook(self.name, lambda cb: learn_in_memory(cb, candidates),
+                                             len(candidates))
+        self.updates += len(candidates)
+        return updated
