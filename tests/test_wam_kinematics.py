@@ -1,7 +1,8 @@
 """Flange forward kinematics: the DH oracle, the MJCF, the generated URDF (yourdfpy) and MuJoCo's import of it agree.
 
-The oracle is tests/wam_dh.py (Barrett's LB7 standard-DH table, facts §1.1). It is itself checked against the reference
-poses of wam_barretthand_facts.md §4, which give positions in the DH base frame (add 0.346 m for the mount face).
+The oracle is tests/wam_dh.py (Barrett's LB7 standard-DH table, models/README.md WAM step 1). It is itself checked
+against the reference poses of models/README.md, "Forward-kinematics reference poses", which give positions in the
+DH base frame (add 0.346 m for the mount face).
 """
 
 import mujoco
@@ -16,7 +17,8 @@ TOL = 1e-6  # [m] and rotation-matrix entries
 N_RANDOM = 60
 HALF_PI = np.pi / 2
 
-# facts §4: q -> flange position in the DH base frame (x, y, z) and rotation rows.
+# models/README.md, "Forward-kinematics reference poses": q -> flange position in the DH base frame (x, y, z)
+# and rotation rows.
 REFERENCE_POSES = [
     ((0, 0, 0, 0, 0, 0, 0), (0, 0, 0.9109), np.eye(3)),
     ((0, HALF_PI, 0, 0, 0, 0, 0), (0.9109, 0, 0), [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]),
@@ -80,7 +82,7 @@ def test_mjcf_flange_matches_dh(mjcf, configs):
 
 
 def test_mjcf_link_frames_match_dh_frames(mjcf, configs):
-    """Body i is DH frame i-1 turned by q_i about z (and, for link5, moved d5 along z): facts §1.2."""
+    """Body i is DH frame i-1 turned by q_i about z (and, for link5, moved d5 along z): models/README.md WAM step 1."""
     m, d = mjcf
     frames = dh.dh_transforms(configs)
     for q, F in zip(configs, frames):

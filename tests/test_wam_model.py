@@ -1,7 +1,8 @@
 """models/wam.xml: compiles, steps without warnings, matches Barrett's numbers, holds still, tracks, attaches.
 
-Numbers come from ../shared/reference/wam_barretthand_facts.md (§1.3 limits, §1.4 drives, §1.5 masses) and
-the raw libbarrett values in tests/wam_dh.py; the documented figures (settling time, drift) are in models/README.md.
+Numbers come from Barrett's sources as models/README.md gives them (WAM step 2 limits, steps 4 and 6 drives, step 3
+masses) and the raw libbarrett values in tests/wam_dh.py; the documented figures (settling time, drift) are in
+models/README.md too.
 """
 
 import mujoco
@@ -14,17 +15,17 @@ from kbgrasp.paths import MODELS_DIR
 WAM_XML = MODELS_DIR / "wam.xml"
 JOINTS = [f"j{i}" for i in range(1, 8)]
 
-# facts §1.3: UM manual / LBcal autotension hard stops [rad]; the model keeps MARGIN inside them.
+# UM manual / LBcal autotension hard stops [rad] (models/README.md WAM step 2); the model keeps MARGIN inside.
 HARD_STOPS = np.array([[-2.6, 2.6], [-2.0, 2.0], [-2.8, 2.8], [-0.9, 3.1], [-4.76, 1.24], [-1.6, 1.6], [-3.0, 3.0]])
 MARGIN = 0.05
-# facts §1.4: reflected rotor inertia, libbarrett kp, JHU URDF effort.
+# models/README.md, WAM steps 4 and 6: reflected rotor inertia, libbarrett kp, JHU URDF effort.
 ARMATURE = np.array([0.2052, 0.1888, 0.0669, 0.0346, 0.00323, 0.00323, 0.000317])
 LIBBARRETT_KP = np.array([900, 2500, 600, 500, 50, 50, 8.0])
 EFFORT = np.array([60, 60, 45, 30, 10, 10, 10.0])
 # README step 7: total velocity feedback (actuator kv + joint damping) = TAU * kp on every joint.
 TAU = 0.05
 SETTLE_TIME = 0.30  # [s] README step 7: 0.1 rad step, within 2 mrad
-HAND_MASS = 1.2  # [kg] BH8-280 (facts §2.1)
+HAND_MASS = 1.2  # [kg] BH8-280 (Barrett's mass properties; models/README.md, BarrettHand step 4)
 
 DUMMY_HAND = """
 <mujoco model="dummy_hand">

@@ -1,7 +1,7 @@
 """Barrett WAM 7-DOF kinematics and dynamics straight from Barrett's own numbers (the test oracle).
 
 This module is deliberately independent of MuJoCo: it holds the libbarrett ``wam7w.conf`` values
-(BarrettTechnology/libbarrett, the revision with alpha7 = 0; ``wam_barretthand_facts.md`` §1.1, §1.5) and
+(BarrettTechnology/libbarrett, the revision with alpha7 = 0; models/README.md, "Sources" and WAM steps 1, 3) and
 computes from them
 
 * the flange pose by standard (Spong) DH, ``T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, with DH frame 0
@@ -35,7 +35,7 @@ __all__ = [
 
 NUM_JOINTS = 7
 
-# Standard DH table, libbarrett config/wam7w.conf "kinematics.moving" (facts §1.1). No theta offsets.
+# Standard DH table, libbarrett config/wam7w.conf "kinematics.moving" (models/README.md, WAM step 1). No theta offsets.
 A = np.array([0.0, 0.0, 0.045, -0.045, 0.0, 0.0, 0.0])
 ALPHA = np.array([-np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, 0.0])
 D = np.array([0.0, 0.0, 0.55, 0.0, 0.30, 0.0, 0.0609])
@@ -43,7 +43,7 @@ D = np.array([0.0, 0.0, 0.55, 0.0, 0.30, 0.0, 0.0609])
 # DH frame 0 (intersection of the J1 and J2 axes) above the base mounting face (JHU base_yaw origin).
 BASE_HEIGHT = 0.346
 
-# How far each MuJoCo body origin sits along its own joint axis from DH frame i-1 (facts §1.2): link5's
+# How far each MuJoCo body origin sits along its own joint axis from DH frame i-1 (models/README.md WAM step 1): link5's
 # origin is moved d5 = 0.30 out to the wrist centre; a shift along the joint axis commutes with the joint.
 BODY_SHIFT = np.array([0.0, 0.0, 0.0, 0.0, 0.30, 0.0, 0.0])
 

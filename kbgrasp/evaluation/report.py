@@ -18,6 +18,9 @@ import numpy as np
 
 from kbgrasp.evaluation.experiments import METHODS, rate_of
 
+REPLAY_TARGET = 0.95  # the replay's target success rate (stated in the report as a target, never as a result)
+PAPER_CODES = 36  # the paper's codebook size (Section VI-B), stated as the paper's figure
+
 GROUP_TITLES = {"comparison": "Baselines on the same trials", "generalization": "Generalization",
                 "robustness": "Robustness", "learning curve": "Learning-curve runs (with updates)"}
 
@@ -243,6 +246,71 @@ def _rel(path: Path, out: Path) -> str:
     return str(Path(path).resolve().relative_to(out.resolve()))
 
 
+def _megabytes(path: Path) -> str:
+    return f"{path.stat().st_size / 1e6:.1f} MB" if path.is_file() else "not written"
+
+
+def target_note(rate: float | None, target: float = REPLAY_TARGET) -> str:
+    """``target >= 95 %: met`` (or ``not met``), judged on the measured rate."""
+    met = rate is not None and rate >= target
+    return f"target >= {100 * target:g} %: {'met' if met else 'not met'}"
+
+
+def parameters_note(parameters: dict[str, Any]) -> str:
+    """How the stored codebook's network settings compare with the defaults (our reading of Section VI-B)."""
+    from dataclasses import asdict
+
+    from kbgrasp.planner.build import NetworkParameters
+
+    def same(a: Any, b: Any) -> bool:
+        return list(a) == list(b) if isinstance(b, (list, tuple)) else a == b
+
+    defaults = asdict(NetworkParameters())
+    if not all(k in parameters for k in defaults):
+        return "with settings the knowledge base does not record"
+    changed = [f"{k} {parameters[k]}" for k, v in defaults.items() if not same(parameters[k], v)]
+    if not changed:
+        return "with the default settings, our reading of the paper's Section VI-B (docs/paper-notes.md)"
+    return "with settings other than the defaults: " + ", ".join(changed)
+
+
+def stored_updates(db: Path, name: str) -> int | None:
+    """How many candidates the latest codebook ``name`` in ``db`` has learned since its build
+    (the demo builds afresh before its replay, so these are the replay's); None without one."""
+    from kbgrasp.errors import UserError
+    from kbgrasp.knowledge.store import KnowledgeBase
+
+    if not db.is_file():
+        return None
+    try:
+        with KnowledgeBase.open(db, readonly=True) as kb:
+            return int(kb.load_codebook(name)[1].get("updates", 0))
+    except UserError:
+        return None
+
+
+def replay_scope(rows: Sequence[dict[str, Any]]) -> str:
+    """``novel-1, novel-2 x 36 yaws x 2 tasks``: what the replay ran, from its rows."""
+    knives = sorted({r["name"] for r in rows})
+    yaws, tasks = {r["yaw_deg"] for r in rows}, {r["task"] for r in rows}
+    return f"{', '.join(knives) or 'no knife'} x {len(yaws)} yaw(s) x {len(tasks)} task(s)"
+
+
+def _trial_keys(rows: Sequence[dict[str, Any]]) -> list[tuple]:
+    return sorted((r["name"], float(r["yaw_deg"]), r["task"]) for r in rows)
+
+
+def _screenshot_moment(shot: dict[str, Any], shown: Sequence[dict[str, Any]]) -> str:
+    """Where in its trial the screenshot was taken, from the trial's own stage log."""
+    for item in shown:
+        log = item.get("log")
+        if item.get("trial_id") == shot.get("trial_id") and log is not None:
+            stages = [stage for stage, t in zip(log.stage, log.time) if t <= shot["at"]]
+            if stages:
+                return f"during its `{stages[-1]}` stage"
+    return "in the trial"
+
+
 def write_report(out: Path, info: dict[str, Any], media: dict[str, Any]) -> Path:
     """``out/report.md`` from ``out/replay.json``, ``out/evaluation/evaluation.json`` and the media."""
     import json
@@ -255,34 +323,41 @@ def write_report(out: Path, info: dict[str, Any], media: dict[str, Any]) -> Path
     result = json.loads((out / "evaluation" / "evaluation.json").read_text())
     replay = summarize(replay_rows)
     plots = write_evaluation_plots(result, img)
+    updates = stored_updates(out / "kb.sqlite", result["codebook"]["name"])
+    learned = "" if updates is None else f", {updates} update(s)"
     plots["replay"] = plot_knife_yaw(replay_rows, img / "replay_knife_yaw.png",
-                                     "kbgrasp replay (with updates): success by knife and yaw")
+                                     f"kbgrasp replay{learned}: success by knife and yaw")
     if OURS in result["trials"]:
         plots["no_updates"] = plot_knife_yaw(result["trials"][OURS], img / "no_updates_knife_yaw.png",
                                              "Our codebook without updates: success by knife and yaw")
+    without_updates = {}
+    if OURS in result["groups"].get("comparison", {}):
+        same = _trial_keys(result["trials"][OURS]) == _trial_keys(replay_rows)
+        label = "same trials, no updates (evaluate)" if same else "other trials, no updates (evaluate)"
+        without_updates[label] = result["groups"]["comparison"][OURS]
     steps, kb, cb = info["steps_s"], info["knowledge_base"], result["codebook"]
     layers = cb["parameters"].get("layers", {})
     md = [
         "# kbgrasp demo report", "",
         (f"Made by `kbgrasp demo --out {out} --workers {info['workers']} --seed {info['seed']}` on a machine "
         f"with {info['cpus']} CPU(s), in {steps['total'] / 60:.1f} min. Every figure below is measured in "
-        "this run; `evaluation/evaluation.json` and `replay.json` hold every trial."), "",
+        "this run, except those marked as the paper's or as a target; `evaluation/evaluation.json` and "
+        "`replay.json` hold every trial."), "",
         "| step | wall time [s] |", "|---|---:|",
         *[f"| {name} | {seconds:.0f} |" for name, seconds in steps.items()], "",
         "## Knowledge base and codebook", "",
         f"`kb.sqlite`: {kb['slots']} slots, {kb['attempts']} executed attempts, {kb['candidates']} candidates"
         + ("" if info["collect_status"] == 0 else " (**some slots found no grasp**)") + ".",
-        (f"The codebook (built from them, paper parameters) has {layers.get('task', '?')} task, "
+        (f"The codebook (built from them {parameters_note(cb['parameters'])}) has {layers.get('task', '?')} task, "
         f"{layers.get('dims', '?')} dims, {layers.get('orientation', '?')} orientation and {cb['codes']} grasp "
-        f"neurons: {cb['codes']} codes ({', '.join(f'{k} {v}' for k, v in cb['codes_per_task'].items())}); "
-        "the paper reports 36."), "",
-        "## Replay: the Table IV knives, 36 yaws x 2 tasks, with updates", "",
-        (f"`kbgrasp replay` selected a code by eq 13 for each trial, executed it with the collection's tests "
-        f"and stored every success in the codebook: **{replay['successes']}/{replay['trials']} = {pct(replay)}** "
-        "(target >= 95 %)."), "",
-        rate_table({"kbgrasp replay, with updates": replay,
-                    **({"same trials, no updates (evaluate)": result["groups"]["comparison"][OURS]}
-                       if OURS in result["groups"].get("comparison", {}) else {})}), "",
+        f"neurons: {cb['codes']} codes ({', '.join(f'{k} {v}' for k, v in cb['codes_per_task'].items())}; "
+        f"paper: {PAPER_CODES})."), "",
+        f"## Replay: {replay_scope(replay_rows)}", "",
+        (f"`kbgrasp replay` selected a code by eq 13 for each trial and executed it with the collection's tests: "
+        f"**{replay['successes']}/{replay['trials']} = {pct(replay)}** ({target_note(replay['rate'])})."
+        + ("" if updates is None else f" The codebook in `kb.sqlite` learned {updates} candidate(s) since its "
+                                      "build, i.e. during this replay.")), "",
+        rate_table({f"kbgrasp replay{learned}": replay, **without_updates}), "",
         failed_trials_table(replay_rows), "",
         f"![success by knife and yaw]({_rel(plots['replay'], out)})", "",
     ]
@@ -306,9 +381,11 @@ def write_report(out: Path, info: dict[str, Any], media: dict[str, Any]) -> Path
                f"![stills]({_rel(item['stills'], out)})", ""]
     shot = media["screenshot"]
     if shot["png"] is not None:
+        showcase = Path(media.get("showcase_rrd") or out / "showcase.rrd")
         md += [(f"The Rerun viewer's own headless screenshot of trial `{shot['trial_id']}` at t = {shot['at']:.2f} s "
-                "(half way through the lift), from `showcase.rrd`: the pictured trials, re-executed, under the "
-                "same ids as in `replay.rrd`, whose ~120 MB the software-rendered viewer would take long to load:"),
+                f"({_screenshot_moment(shot, media['shown'])}), from `{showcase.name}` ({_megabytes(showcase)}): "
+                "the pictured trials, re-executed, under the same ids as in `replay.rrd` "
+                f"({_megabytes(out / 'replay.rrd')}):"),
                "",
                f"![Rerun viewer]({_rel(shot['png'], out)})", ""]
     else:

@@ -4,8 +4,8 @@ The real hand closes each finger with one motor. While the clutch is engaged the
 (outer) joint follows the inner joint at 1/3; when the inner link meets enough
 resistance the clutch breaks away, the inner link stops and the motor drives only the
 fingertip, 4x faster per motor turn (1/93.75 = 1/125 + 1/375), until it stalls
-(wam_barretthand_facts.md §2.4). The worm drive is not backdrivable, so a stopped finger
-holds where it stopped.
+(models/README.md, "BarrettHand" step 6: Barrett's wiki and libbarrett). The worm drive is
+not backdrivable, so a stopped finger holds where it stopped.
 
 :class:`BarrettHandController` emulates this on the position actuators of
 ``models/barrett_hand.xml``: it advances each finger's joint targets at the commanded
@@ -14,8 +14,8 @@ velocity and, per finger, switches
     COUPLED --(inner torque > breakaway)--> BROKEN --(distal stalls)--> HELD
     COUPLED --(strain gauge >= target, or distal stalls)----------------> HELD
 
-Frozen targets are the stall-and-hold behaviour that
-foam_and_grasp_physics.md §3 measured to hold a knife; call :meth:`update` every physics
+Frozen targets are the stall-and-hold behaviour measured to hold a knife (models/README.md,
+"Finger clutch (TorqueSwitch) emulation"); call :meth:`update` every physics
 step while :attr:`closing` is true (targets move by v * dt per step, so a coarser rate
 would overshoot the breakaway torque).
 """
@@ -31,14 +31,14 @@ import numpy as np
 FINGERS = ("f1", "f2", "f3")
 INNER_MAX = 2.4435  # [rad] 140 deg
 OUTER_MAX = 0.8378  # [rad] 48 deg
-MAX_CLOSING_SPEED = 2.44  # [rad/s] open to closed in 1.0 s (§2.1)
+MAX_CLOSING_SPEED = 2.44  # [rad/s] open to closed in 1.0 s (Barrett's spec; models/README.md, BarrettHand step 5)
 # A finger asked to close slower than this closes at this speed: a grasp measured on a
 # finger that touched at once records a closing speed near 0, which would never close.
 MIN_CLOSING_SPEED = 0.5  # [rad/s]
 
-# Clutch thresholds. No published breakaway torque exists (§2.4). 1.3 N m is the value
-# foam_and_grasp_physics.md §3 found to hold a knife; with it a fingertip pushes a rigid
-# plate with about 17 N (tests/test_hand.py), near the datasheet's 15 N active force.
+# Clutch thresholds. No published breakaway torque exists (the firmware sets it). 1.3 N m is the
+# value found to hold a knife (models/README.md, "Finger clutch (TorqueSwitch) emulation"); with it a
+# fingertip pushes a rigid plate with about 17 N (tests/test_hand.py), near the datasheet's 15 N active force.
 BREAKAWAY_TORQUE = 1.3  # [N m] inner joint
 # The firmware acts on a filtered strain signal; without it a contact impact's spike
 # would stop a finger before it squeezes.

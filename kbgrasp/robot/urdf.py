@@ -54,7 +54,7 @@ import numpy as np
 
 __all__ = ["DEFAULT_VELOCITY", "UrdfExport", "build_urdf", "export_urdf", "link_frame_offsets"]
 
-# JHU barrett_model URDF: 2.0 rad/s on every WAM joint (wam_barretthand_facts.md §1.4).
+# JHU barrett_model URDF: 2.0 rad/s on every WAM joint (models/README.md, "URDF" step 4).
 DEFAULT_VELOCITY = 2.0
 
 _ZERO = 1e-12
