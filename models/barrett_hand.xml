@@ -1,7 +1,7 @@
 <!--
   BarrettHand BH8-280 (fingertip torque sensors), written for kbgrasp from published kinematics.
-  Sources and derivation: models/README.md, "BarrettHand". Section numbers (§) refer to
-  ../shared/reference/wam_barretthand_facts.md.
+  Sources and derivation: models/README.md, "BarrettHand" ("step N" is its derivation step;
+  its "Sources" table names the published data behind each).
 
   Frames. The root body `bhand` has its origin on the mounting face (the WAM flange):
     +z  out of the palm: the approach direction;
@@ -13,7 +13,7 @@
   grasp side, so a positive joint angle closes the finger. Inner joints go 0 (open, flat)
   to 140 deg; the outer (distal) joint is relative to the inner link, 0 to 48 deg, on top
   of a fixed 42 deg bend. The distal follows the inner at 1/3 while the clutch is
-  engaged; the breakaway (TorqueSwitch) is emulated by kbgrasp.hand.BarrettHandController,
+  engaged; the breakaway (TorqueSwitch) is emulated by kbgrasp.robot.hand.BarrettHandController,
   which drives the `*_inner` and `*_outer` position actuators (stall-and-hold: the worm
   drive is not backdrivable, so a stopped finger keeps its target).
   Spread: F1 turns about -z and F2 about +z, so equal joint values mirror each other;
@@ -23,7 +23,7 @@
   carries the hand without sagging at the flange.
 
   Strain gauges: `*_strain` sensors read the torque the drive applies about each distal
-  joint [N m], which at rest equals the external torque on the fingertip link (§2.6).
+  joint [N m], which at rest equals the external torque on the fingertip link (step 7).
 -->
 <mujoco model="barrett_hand">
   <compiler angle="radian" autolimits="true"/>
@@ -36,7 +36,7 @@
       </default>
       <!-- Every hand collider carries pad contact values: stiff (solref 4 ms) so a 2 mm blade
            is not pinched through, condim 6 (torsional + rolling friction) against twist, and
-           priority 2 so these values win against knife, foam and board (§3 pitfall 5).
+           priority 2 so these values win against knife, foam and board (models/README.md, "Contact and solver settings").
            Rolling friction 2 mm (MuJoCo's default is 1 mm) stands for the few-mm contact patch
            of a loaded pad; with 1 mm a narrow blade pinched near its spine rolled 5-9 deg in
            3 s about the line of the three tip contacts (models/README.md). -->
@@ -51,7 +51,7 @@
         <joint axis="0 0 1" range="0 3.1416" armature="0.0005" damping="0.05"/>
         <position kp="20" kv="0.3" ctrlrange="0 3.1416" forcerange="-5 5"/>
       </default>
-      <!-- Inner joint: 125:1 worm drive; armature = rotor inertia 1.41e-7 x 125^2 (§2.1, §2.4). -->
+      <!-- Inner joint: 125:1 worm drive; armature = rotor inertia 1.41e-7 x 125^2 (step 5). -->
       <default class="inner">
         <joint axis="0 0 1" range="0 2.4435" armature="0.0022"/>
         <position kp="30" kv="0.5" ctrlrange="0 2.4435" forcerange="-5 5"/>
@@ -67,7 +67,7 @@
 
   <worldbody>
     <body name="bhand" gravcomp="1" childclass="bhand">
-      <!-- Palm with the fixed F3 knuckle, BHMP mass properties (§2.5). -->
+      <!-- Palm with the fixed F3 knuckle, BHMP mass properties (step 4). -->
       <inertial pos="0.00005 -0.00446 0.03727" mass="0.60858"
         fullinertia="6.986e-4 5.035e-4 6.225e-4 2.76e-7 -7.81e-7 -6.44e-5"/>
       <geom name="palm_shell_visual" class="bhand_visual" type="cylinder" size="0.0445 0.0375" pos="0 0 0.0375"/>
@@ -77,7 +77,7 @@
       <geom name="f3_knuckle" class="bhand_collision" type="box" size="0.0125 0.015 0.025" pos="0 0.05 0.065"/>
       <site name="palm" pos="0 0 0.079" group="4"/>
 
-      <!-- F1: spread link at x = -0.025 turning about -z; inner axis 0.050 out, 0.0339 up (§2.2). -->
+      <!-- F1: spread link at x = -0.025 turning about -z; inner axis 0.050 out, 0.0339 up (step 1). -->
       <body name="f1_knuckle" gravcomp="1" pos="-0.025 0 0.0415" quat="0.70711 0 0 -0.70711">
         <inertial pos="0.030616 0.000073 0.011201" mass="0.14109"
           fullinertia="2.067e-5 7.411e-5 6.821e-5 2.6e-7 6.35e-6 1.7e-8"/>
@@ -145,7 +145,7 @@
   </worldbody>
 
   <equality>
-    <!-- One spread motor drives F1 and F2 through gears, equal and opposite (§2.4). -->
+    <!-- One spread motor drives F1 and F2 through gears, equal and opposite (step 3). -->
     <joint name="spread_mirror" joint1="f2_spread" joint2="f1_spread" polycoef="0 1 0 0 0"
       solref="0.004 1"/>
   </equality>

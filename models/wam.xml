@@ -1,15 +1,15 @@
 <!--
   Barrett WAM 7-DOF arm (no hand), Menagerie style.
 
-  Every number is traced in models/README.md ("WAM", derivation steps 1-11). Section references such as
-  "facts 1.3" point to ../shared/reference/wam_barretthand_facts.md.
+  Every number is traced in models/README.md ("WAM", derivation steps 1-11). "step N" below is
+  that section's derivation step; its "Sources" table names the datasheets and code behind each.
 
   Control: position servos, ctrl = joint target [rad]. Actuator kv plus joint damping is 0.05 s x kp on every
   joint, so a trajectory is followed 50 ms late but on its path; to remove the lag, command
   ctrl = q_des + 0.05 * qdot_des (README step 7). Give an attached hand's bodies gravcomp="1" too.
 
   Frames: the base body's origin is the centre of the mounting face (z up, J1 axis along z). Each linkN body
-  has its joint jN at its origin, rotating about local +z (facts 1.2, equal to the LB7 standard-DH chain
+  has its joint jN at its origin, rotating about local +z (step 1, equal to the LB7 standard-DH chain
   with frame 0 0.346 m above the mounting face). attachment_site is the flange face: 0.0609 m along link7 +z,
   identity orientation, so a hand attached there has its +z pointing out of the flange.
 -->
@@ -39,9 +39,9 @@
         <geom group="3" density="0"/>
       </default>
 
-      <!-- Drive groups (facts 1.4): large = J1-J4 (1.49 N m motors), small = J5-J7 (wrist motors); the group holds
+      <!-- Drive groups (step 2): large = J1-J4 (1.49 N m motors), small = J5-J7 (wrist motors); the group holds
            the passive joint damping. Per-joint classes keep each joint's range, armature and torque limit next to
-           its servo gains: range = UM/LBcal hard stop minus 0.05 rad (facts 1.3); ctrlrange = range; armature =
+           its servo gains: range = UM/LBcal hard stop minus 0.05 rad (steps 4 and 6); ctrlrange = range; armature =
            reflected rotor inertia; kp = libbarrett joint_position_control kp; kv = 0.05 s * kp - damping;
            forcerange = actuatorfrcrange = JHU URDF effort. -->
       <default class="large">
@@ -88,8 +88,8 @@
   </asset>
 
   <worldbody>
-    <!-- Fixed base: 9.97 kg (AC-02 via UW, facts 1.5). Only the mass is sourced; the CoM and inertia are those of
-         a solid box filling the base envelope (facts 1.6). A fixed body's inertia never enters the dynamics. -->
+    <!-- Fixed base: 9.97 kg (AC-02 via UW, step 3). Only the mass is sourced; the CoM and inertia are those of
+         a solid box filling the base envelope (step 8). A fixed body's inertia never enters the dynamics. -->
     <body name="base" childclass="wam">
       <inertial mass="9.97" pos="-0.04 0 0.08" diaginertia="0.0864 0.1123 0.1728"/>
       <geom name="base_visual" class="visual_dark" type="box" pos="-0.04 0 0.08" size="0.18 0.14 0.08"/>

@@ -1,7 +1,7 @@
 """Inverse kinematics of the palm site over the seven arm joints, inside joint limits.
 
 mink solves differential IK as a QP with hard joint limits (dm_control's IK ignores
-limits, testbed_conventions.md §5). The solve runs on a robot-only model (WAM + hand,
+limits, models/README.md, "Inverse kinematics: why mink"). The solve runs on a robot-only model (WAM + hand,
 no scene), so the knife's free joint and the scene play no part; the finger joints have
 no effect on the palm site and so never move.
 

@@ -55,7 +55,7 @@ def smoke(sim: Simulation) -> None:
 
 # -- delivery: lift the blade-grasped knife, carry it to a hand-over pose, hold ------------
 
-CARRY_DISTANCE = 0.30  # [m] sideways (the easy direction for the WAM, wam_reach.md §2)
+CARRY_DISTANCE = 0.30  # [m] sideways (the easy direction for the WAM: models/README.md, "Reach", carry direction)
 CARRY_TIME = 1.5  # [s]
 HANDOVER_HOLD = 2.0  # [s]
 MAX_SLIP = 0.01  # [m] knife motion in the hand, delivery and tool use
@@ -148,7 +148,7 @@ CUT_FORCE = 5.0  # [N] the stroke must hold at least this
 CUT_FORCE_TARGET = 8.0  # [N] the force loop's set point, above CUT_FORCE so its ripple stays above
 CONTACT_FORCE = 0.2  # [N] the edge has reached the board
 DESCENT_SPEED = 0.1  # [m/s]
-FORCE_GAIN = 0.01  # [m/(N s)] integral force loop on the palm height (twice §6.1's, to settle in PRESS_TIME)
+FORCE_GAIN = 0.01  # [m/(N s)] integral force loop on the palm height (twice the prototype's 0.005, models/README.md "Cutting board friction", to settle in PRESS_TIME)
 MAX_NUDGE = 0.0015  # [m] per control update
 PRESS_TIME = 0.6  # [s] ramp to the set point and settle (1.0 s held no better: min force 5.8 vs 5.6 N)
 # The draw runs at constant speed (5 cm/s): with a min-jerk profile (peak 9.4 cm/s) the

@@ -2,7 +2,8 @@
 
 World frame = the WAM base frame: origin at the centre of the mounting face, z up, x
 ahead. The table top is level with the mounting face (z = 0), the placement
-wam_reach.md found to reach every yaw for both tasks.
+the reach study found to reach every yaw for both tasks (models/README.md, "Reach: why the
+knife stands 0.70 m ahead").
 
 The knife's yaw axis is the vertical through the heel of its edge, KNIFE_DISTANCE ahead
 of the J1 axis; yaw 0 points the tip along +x. The foam base is a static body turned
@@ -10,7 +11,7 @@ with the knife: a block under the straight part of the edge only (the handle ove
 one end, so a hand can wrap the handle from the side; the curved part of the blade
 overhangs the other) with a slot whose walls squeeze the blade by 0.05 mm per side and
 whose bottom carries the edge
-(foam_and_grasp_physics.md §1: holds at any yaw, pulls out with a few newtons). The foam
+(models/README.md, "Foam slot": holds at any yaw, pulls out with a few newtons). The foam
 is as tall as it needs to be to put the handle centre HANDLE_HEIGHT above the table,
 for every knife (the height the reach study assumed).
 
@@ -37,7 +38,7 @@ from kbgrasp.robot.spec import wam_bhand_spec
 KNIFE_PREFIX = "knife/"
 KNIFE_BODY = KNIFE_PREFIX + "knife"
 
-KNIFE_DISTANCE = 0.70  # [m] J1 axis to the knife's yaw axis (wam_reach.md §5)
+KNIFE_DISTANCE = 0.70  # [m] J1 axis to the knife's yaw axis (models/README.md, "Reach")
 HANDLE_HEIGHT = 0.10  # [m] handle centre above the table top
 MIN_FOAM_HEIGHT = 0.03  # [m]
 SLOT_SQUEEZE = 0.00005  # [m] per side: slot gap = blade thickness - 2 x this
@@ -53,10 +54,10 @@ TABLE_CENTER_X = 0.4  # [m]
 CUT_LIFT = 0.15  # [m]
 BOARD_DROP = 0.04  # [m]
 BOARD_HALF = (None, 0.06, 0.01)  # [m] length follows the blade
-BOARD_FRICTION = (0.4, 0.005, 0.0001)  # wood (foam_and_grasp_physics.md §6.1)
+BOARD_FRICTION = (0.4, 0.005, 0.0001)  # wood (models/README.md, "Cutting board friction")
 BOARD_GEOM = "board"
 
-# Contact values (models/README.md, "Contact settings").
+# Contact values (models/README.md, "Contact and solver settings every later step uses").
 KNIFE_FRICTION = (1.0, 0.02, 0.001)
 FOAM_FRICTION = (0.3, 0.005, 0.0001)
 FOAM_SOLREF = (0.02, 1.0)

@@ -4,10 +4,10 @@ These are the two grasp families of the paper's tasks (Section VI-B, Fig. 8):
 
 * **top pinch** (delivery): the palm faces down over the blade, hand x along the blade,
   F1 and F2 on one face and F3 on the other, fingertips meeting the blade about a
-  centimetre below the spine (foam_and_grasp_physics.md §6.3);
+  centimetre below the spine (models/README.md, "Blade pinch and side wrap");
 * **side wrap** (tool use): the palm on the handle's side face, hand x along the handle,
   F3 over the handle and F1/F2 under it, fingers pre-curled so the lower ones clear the
-  table (§6.1). The palm goes on the face that looks toward the robot (wam_reach.md §4).
+  table (ibid.). The palm goes on the face that looks toward the robot (models/README.md, "Reach").
 
 Each template takes the few parameters a sampler varies and returns a :class:`Grasp`.
 """
@@ -25,7 +25,7 @@ FINGER_RADIUS = 0.011  # [m] proximal capsule radius
 KNUCKLE_PROTRUSION = 0.011  # [m] F1/F2 spread knuckles stand this far above the palm face
 PALM_RADIUS = 0.0445  # [m]
 # Fingertip pinch depth: with the fingers pre-curled to 1.35 rad, the distal pads meet the
-# blade plane 0.087 m beyond the palm face and reach 0.01 m further (kinematics of §2.2).
+# blade plane 0.087 m beyond the palm face and reach 0.01 m further (models/README.md, "BarrettHand", steps 1-2).
 PINCH_REACH = 0.087  # [m]
 PINCH_PRESHAPE = 1.35  # [rad]
 WRAP_PRESHAPE = 1.3  # [rad]
@@ -41,7 +41,7 @@ def pinch_x_range(geometry: KnifeGeometry) -> tuple[float, float]:
 
 
 def default_pinch_x(geometry: KnifeGeometry) -> float:
-    """18 mm toward the tip from the centre of mass (§6.3), kept on the blade."""
+    """18 mm toward the tip from the centre of mass ("Blade pinch and side wrap"), kept on the blade."""
     low, high = pinch_x_range(geometry)
     return float(np.clip(geometry.com[0] + 0.018, low, high))
 
