@@ -13,8 +13,9 @@ share of time inside ``mj_step``: the sum of TrialResult.step_time over attempts
 Part 2 runs a sample of slots in this process with timers around the parts of a trial
 (scene build, Simulation setup, IK and path planning, mj_step, the rest: Python per-step
 work such as the finger controller, contact scans, fault checks) and prints cProfile's
-top functions of one tool-use slot. Targets (issue 3): <= 60 s for the 432 on 2 cores,
->= 70 % of the time inside mj_step.
+top functions of one tool-use slot. Every cost is also given in bare-arm-step equivalents
+(wall x the bare WAM's steps/s measured in this run, ``kbgrasp.robot.yardstick``), which
+compare across machines; target (issue 10): an attempt <= 20 000 of them.
 """
 
 from __future__ import annotations
@@ -39,8 +40,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-TARGET_WALL_S = 60.0
-TARGET_STEP_FRACTION = 0.70
+TARGET_ATTEMPT_BARE_STEPS = 20_000  # issue 10: an attempt costs at most this many bare-arm steps
 
 
 def run_collection(workers: int, seed: int, extra: list[str]) -> dict:
@@ -184,7 +184,12 @@ def main() -> int:
     report: dict = {"cpu_count": os.cpu_count(), "python": sys.version.split()[0]}
     import mujoco
 
+    from kbgrasp.robot.yardstick import bare_arm_steps_per_second, describe
+
     report["mujoco"] = mujoco.__version__
+    bare = bare_arm_steps_per_second()
+    report["bare_arm_steps_per_s"] = bare
+    print(describe(bare) + " (the yardstick: costs below are wall x this rate)")
     if not args.profile_only:
         print(f"running the full default collection on {args.workers} workers ...", flush=True)
         r = run_collection(args.workers, args.seed, extra)
@@ -199,14 +204,19 @@ def main() -> int:
               f"attempts per slot mean {s['attempts']['per_slot_mean']:.3f} max {s['attempts']['per_slot_max']} "
               f"(histogram {s['attempts']['per_slot_histogram']})")
         print(f"  failures by stage: {s['failures_by_stage']}")
-        print(f"  wall time {r['process_wall_s']:.1f} s (process; collect's own loop {r['collect_wall_s']:.1f} s), "
-              f"target <= {TARGET_WALL_S:.0f} s: {'met' if r['process_wall_s'] <= TARGET_WALL_S else 'NOT met'}")
+        per_attempt = r["trial_wall_s"] / r["attempts"] * bare
+        per_attempt_all = r["process_wall_s"] * args.workers / r["attempts"] * bare
+        report["attempt_bare_steps"] = {"trial": per_attempt, "process_x_workers": per_attempt_all}
+        print(f"  an attempt costs {per_attempt:,.0f} bare-arm steps (its trial's wall time), "
+              f"{per_attempt_all:,.0f} with the process's share (wall x workers / attempts: spawn, imports, "
+              f"scene builds, writes); target <= {TARGET_ATTEMPT_BARE_STEPS:,}: "
+              f"{'met' if per_attempt_all <= TARGET_ATTEMPT_BARE_STEPS else 'NOT met'}")
+        print(f"  wall time {r['process_wall_s']:.1f} s (process; collect's own loop {r['collect_wall_s']:.1f} s) "
+              f"= {r['process_wall_s'] * bare:.2e} bare-arm-step equivalents")
         print(f"  trials/s {r['trials_per_s']:.2f}; simulated {r['trial_sim_s']:.0f} s "
               f"({r['trial_sim_s'] / r['process_wall_s']:.1f}x real time)")
         print(f"  mj_step: {r['mj_step_s']:.1f} s = {100 * r['mj_step_of_trial_wall']:.1f} % of the trials' wall time, "
-              f"{100 * r['mj_step_of_process_wall_x_workers']:.1f} % of process wall x {args.workers} workers "
-              f"(target >= {100 * TARGET_STEP_FRACTION:.0f} %: "
-              f"{'met' if r['mj_step_of_process_wall_x_workers'] >= TARGET_STEP_FRACTION else 'NOT met'})")
+              f"{100 * r['mj_step_of_process_wall_x_workers']:.1f} % of process wall x {args.workers} workers")
         print(f"  CPU time of collect and its workers {r['cpu_s']:.1f} s = "
               f"{100 * r['cpu_of_process_wall_x_workers']:.1f} % of process wall x {args.workers} "
               f"(below 100 %: other processes took cores; 1-min load {r['loadavg_1min_before_after'][0]:.2f} "
@@ -215,8 +225,9 @@ def main() -> int:
               f"workers (the rest: spawn + imports, scene builds, DB writes, idle tail)")
         for task, t in sorted(r["per_task"].items()):
             n = t["attempts"]
-            print(f"  {task}: {n} attempts, {t['wall_s'] / n:.3f} s wall and {t['sim_s'] / n:.2f} s sim per attempt, "
-                  f"mj_step {100 * t['mj_step_s'] / t['wall_s']:.1f} %")
+            print(f"  {task}: {n} attempts, {t['wall_s'] / n * bare:,.0f} bare-arm steps ({t['wall_s'] / n:.3f} s) "
+                  f"and {t['sim_s'] / n:.2f} s sim per attempt; mj_step {100 * t['mj_step_s'] / t['wall_s']:.1f} %, "
+                  f"Python + IK {(t['wall_s'] - t['mj_step_s']) / n * bare:,.0f} bare-arm steps per attempt")
     yaws = [float(y) for y in args.profile_yaws.split(",")]
     print(f"\nin-process breakdown (6 knives x yaws {args.profile_yaws} x 2 tasks, one core):", flush=True)
     p = profile_parts(args.seed, yaws)

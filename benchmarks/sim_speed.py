@@ -3,34 +3,45 @@
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/sim_speed.py
 
-For each model it steps from the same state with ``mj_step(m, d, nstep=1000)`` (the loop in
-C, as the execution's chunked stepping does) and reports the best of several repeats:
-- the bare arm (models/wam.xml) at its ``home`` key, the baseline;
-- the full scene (arm, hand, table, foam, knife) with the knife standing in the foam;
-- the same scene with the knife held in a closed wrap after the smoke grasp's lift
-  (hand-knife contacts active), with NoSlip on (the default, 3 iterations) and off.
-Ratios are scene steps/s over bare-arm steps/s.
+For each state it steps with ``mj_step(m, d, nstep=1000)`` (the loop in C, as the
+execution's chunked stepping does) and reports the best of several repeats as steps/s and
+as a ratio to the bare arm (``kbgrasp.robot.yardstick``: models/wam.xml at ``home``,
+measured in this run), so the figures compare across machines:
+
+- the scene with the knife standing in the foam (what reach, approach and close step);
+- the knife held after the smoke grasp's lift, for each task's grip (delivery: the blade
+  pinched between the fingertips; tool use: the handle wrapped), under the scene's default
+  solver settings (``DEFAULT_PHYSICS``, NoSlip per stage and grip) and under the reference
+  (NoSlip 3 in every stage, the settings before issue 10).
+
+Targets (issue 10): the tool-use hold >= 0.20x the bare arm, the delivery hold >= 0.5x.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import time
+from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 
+from kbgrasp.knife.dims import PRESETS  # noqa: E402
+from kbgrasp.robot.yardstick import bare_arm_steps_per_second, describe  # noqa: E402
 from kbgrasp.sim import protocols  # noqa: E402
 from kbgrasp.sim.execution import Simulation, _reach_and_grasp  # noqa: E402
-from kbgrasp.knife.dims import PRESETS  # noqa: E402
-from kbgrasp.paths import MODELS_DIR  # noqa: E402
-from kbgrasp.sim.scene import Physics, Placement, build_scene  # noqa: E402
+from kbgrasp.sim.scene import DEFAULT_PHYSICS, Physics, Placement, build_scene  # noqa: E402
 from kbgrasp.sim.smoke import scripted_grasp  # noqa: E402
+from kbgrasp.sim.trial import GRIPS  # noqa: E402
 from kbgrasp.tasks import Task  # noqa: E402
 
 STEPS = 1000
 REPEATS = 5
+REFERENCE = Physics(noslip_iterations=3, noslip_wrap=3, noslip_unheld=3)
+TARGETS = {Task.DELIVERY: 0.5, Task.TOOL_USE: 0.20}
 
 
 def steps_per_second(model: mujoco.MjModel, data: mujoco.MjData) -> float:
@@ -45,9 +56,10 @@ def steps_per_second(model: mujoco.MjModel, data: mujoco.MjData) -> float:
     return best
 
 
-def held_state(noslip: int, task: Task) -> tuple[mujoco.MjModel, mujoco.MjData, int]:
-    scene = build_scene(Placement(PRESETS["train-3"], 40.0), Physics(noslip_iterations=noslip))
-    sim = Simulation(scene)
+def held_state(physics: Physics, task: Task) -> tuple[mujoco.MjModel, mujoco.MjData, int]:
+    """The knife held after the smoke grasp's lift (the solver set for the held stage)."""
+    scene = build_scene(Placement(PRESETS["train-3"], 40.0), physics)
+    sim = Simulation(scene, grip=GRIPS[task])
     _reach_and_grasp(sim, scripted_grasp(scene.pose, task), 0.08)
     sim.set_reference()
     protocols.lift_out(sim)
@@ -55,24 +67,25 @@ def held_state(noslip: int, task: Task) -> tuple[mujoco.MjModel, mujoco.MjData, 
 
 
 def main() -> None:
-    arm = mujoco.MjModel.from_xml_path(str(MODELS_DIR / "wam.xml"))
-    arm_data = mujoco.MjData(arm)
-    mujoco.mj_resetDataKeyframe(arm, arm_data, arm.key("home").id)
-    base = steps_per_second(arm, arm_data)
-    print(f"{'model':<46} {'steps/s':>10} {'ratio':>7} {'contacts':>9}")
-    print(f"{'bare arm (wam.xml)':<46} {base:>10.0f} {1.0:>7.2f} {0:>9}")
-
+    base = bare_arm_steps_per_second()
+    print(describe(base))
+    print(f"{'state':<58} {'steps/s':>10} {'ratio':>7} {'contacts':>9} {'NoSlip':>7}")
     scene = build_scene(Placement(PRESETS["train-3"], 40.0))
     data = scene.new_data()
+    scene.model.opt.noslip_iterations = DEFAULT_PHYSICS.noslip_for("reach")
     mujoco.mj_step(scene.model, data, nstep=100)
     rate = steps_per_second(scene.model, data)
-    print(f"{'scene, knife standing in the foam':<46} {rate:>10.0f} {rate / base:>7.2f} {data.ncon:>9}")
+    print(f"{'knife standing in the foam (reach, approach, close)':<58} {rate:>10.0f} {rate / base:>7.2f} "
+          f"{data.ncon:>9} {scene.model.opt.noslip_iterations:>7}")
     for task in Task:
-        for noslip in (3, 0):
-            model, held, ncon = held_state(noslip, task)
+        for name, physics in (("defaults", DEFAULT_PHYSICS), ("reference", REFERENCE)):
+            model, held, ncon = held_state(physics, task)
             rate = steps_per_second(model, held)
-            label = f"scene, knife held ({task.value}), noslip {noslip}"
-            print(f"{label:<46} {rate:>10.0f} {rate / base:>7.2f} {ncon:>9}")
+            label = f"knife held, {task.value} ({GRIPS[task]}), {name}"
+            target = f"  target >= {TARGETS[task]:.2f}" if name == "defaults" else ""
+            print(f"{label:<58} {rate:>10.0f} {rate / base:>7.2f} {ncon:>9} {model.opt.noslip_iterations:>7}{target}")
+    after = bare_arm_steps_per_second()
+    print(describe(after) + " (again, after: the spread is the run's noise)")
 
 
 if __name__ == "__main__":

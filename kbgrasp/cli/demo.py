@@ -29,6 +29,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
                         help=f"where everything goes (default: {DEFAULT_OUT})")
+    parser.add_argument("--full", action="store_true",
+                        help="the full studies: the paper's 432 candidates, the 216 Table IV trials and the "
+                             "3 184-trial evaluation (README, 'What the demo runs'); default: the quick size")
     add_workers(parser)
     add_seed(parser)
     parser.set_defaults(func=run)
@@ -38,9 +41,11 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from kbgrasp.evaluation.demo import run_demo
+    from kbgrasp.evaluation.sizes import DEMO_FULL, DEMO_QUICK
 
     started = time.perf_counter()
-    report = run_demo(args.out, args.seed, args.workers, say=lambda text: print(text, flush=True))
+    report = run_demo(args.out, args.seed, args.workers, DEMO_FULL if args.full else DEMO_QUICK,
+                      say=lambda text: print(text, flush=True))
     if report is None:  # Ctrl-C in collect: it kept its finished slots; a rerun resumes
         print("kbgrasp demo: interrupted during collect; run the same command again to resume")
         return 130

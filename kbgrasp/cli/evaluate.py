@@ -16,7 +16,7 @@ from kbgrasp.cli.options import (
     add_yaws,
     integer,
 )
-from kbgrasp.evaluation.sizes import Sizes
+from kbgrasp.evaluation.sizes import FULL, QUICK, Sizes
 from kbgrasp.files import check_output
 from kbgrasp.knife.dims import NOVEL_KNIVES
 
@@ -41,7 +41,7 @@ def _numbers(text: str) -> tuple[float, ...]:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    d = Sizes()
+    d = QUICK
     parser = subparsers.add_parser(
         "evaluate",
         help="compare the codebook with baselines; generalization, robustness, learning curve",
@@ -54,8 +54,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "yaws and random knives inside and beyond the training dims; (3) robustness: noise on the "
             "perceived dims and yaw, friction x0.8 and x1.2, half the timestep; (4) a learning curve. "
             "Each success rate comes with its 95 % Wilson interval. Writes DIR/evaluation.json (every "
-            "trial and summary) and DIR/evaluation.md (the tables). The defaults run 3 184 trials, "
-            "5.3 minutes on 2 cores (docs/evaluation.md); the options below scale each part."
+            "trial and summary) and DIR/evaluation.md (the tables). The defaults run the quick size "
+            "(248 trials, 4 yaws); --full the full study (3 184 trials); docs/evaluation.md gives the "
+            "cost of each in bare-arm-step equivalents; the options below scale each part."
         ),
     )
     add_db(parser)
@@ -66,41 +67,55 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="write the JSON here instead of DIR/evaluation.json")
     add_seed(parser)
     add_workers(parser)
-    group = parser.add_argument_group("sizes")
+    parser.add_argument("--full", action="store_true",
+                        help=f"the full study ({FULL.trials()} trials: every training yaw, 10 sweep knives x 4 yaws, "
+                             f"3 learning orders); the size options below then default to its values; default: "
+                             f"the quick size ({QUICK.trials()} trials)")
+    group = parser.add_argument_group("sizes (defaults: the quick size; --full: the full study's)")
     add_knife(group, default=",".join(NOVEL_KNIVES))
-    add_yaws(group)
+    add_yaws(group, default_help="0,90,180,270; --full: the 36 training yaws 0,10,...,350")
     add_tasks(group)
-    group.add_argument("--sweep-knives", type=integer("--sweep-knives", 0), default=d.sweep_knives, metavar="N",
+    group.add_argument("--sweep-knives", type=integer("--sweep-knives", 0), default=None, metavar="N",
                        help=f"random knives inside the training dims, and as many beyond (default: {d.sweep_knives})")
-    group.add_argument("--sweep-yaws", type=integer("--sweep-yaws", 0), default=d.sweep_yaws, metavar="N",
+    group.add_argument("--sweep-yaws", type=integer("--sweep-yaws", 0), default=None, metavar="N",
                        help=f"random yaws per sweep knife (default: {d.sweep_yaws})")
-    group.add_argument("--margin", type=_argtype(_number), default=d.margin, metavar="FRACTION",
+    group.add_argument("--margin", type=_argtype(_number), default=None, metavar="FRACTION",
                        help=f"how far beyond the training dims the outside knives go (default: {d.margin:g})")
-    group.add_argument("--robust-stride", type=integer("--robust-stride", 1), default=d.robust_stride, metavar="N",
+    group.add_argument("--robust-stride", type=integer("--robust-stride", 1), default=None, metavar="N",
                        help=f"robustness runs every N-th yaw (default: {d.robust_stride})")
-    group.add_argument("--dims-noise", type=_argtype(_number), default=d.dims_noise_cm, metavar="CM",
+    group.add_argument("--dims-noise", type=_argtype(_number), default=None, metavar="CM",
                        help=f"sigma of the perceived dims' noise [cm] (default: {d.dims_noise_cm:g})")
-    group.add_argument("--yaw-noise", type=_argtype(_number), default=d.yaw_noise_deg, metavar="DEG",
+    group.add_argument("--yaw-noise", type=_argtype(_number), default=None, metavar="DEG",
                        help=f"sigma of the perceived yaw's noise [deg] (default: {d.yaw_noise_deg:g})")
-    group.add_argument("--frictions", type=_argtype(_numbers), default=d.frictions, metavar="F,F",
+    group.add_argument("--frictions", type=_argtype(_numbers), default=None, metavar="F,F",
                        help="friction scales (default: " + ",".join(f"{f:g}" for f in d.frictions) + ")")
-    group.add_argument("--timestep", type=_argtype(_number), default=d.timestep, metavar="S",
+    group.add_argument("--timestep", type=_argtype(_number), default=None, metavar="S",
                        help=f"the perturbed timestep [s] (default: {d.timestep:g}, half the nominal)")
-    group.add_argument("--curve-block", type=integer("--curve-block", 1), default=d.curve_block, metavar="N",
+    group.add_argument("--curve-block", type=integer("--curve-block", 1), default=None, metavar="N",
                        help=f"trials per learning-curve block (default: {d.curve_block})")
-    group.add_argument("--curve-orders", type=integer("--curve-orders", 0), default=d.curve_orders, metavar="N",
+    group.add_argument("--curve-orders", type=integer("--curve-orders", 0), default=None, metavar="N",
                        help=f"seeded random orders of the learning curve (default: {d.curve_orders})")
     parser.set_defaults(func=run)
 
 
 def sizes_of(args: argparse.Namespace) -> Sizes:
-    d = Sizes()
-    return Sizes(knives=tuple(args.knife) if args.knife else d.knives,
-                 yaws=tuple(args.yaws) if args.yaws else d.yaws, tasks=tuple(args.tasks),
-                 sweep_knives=args.sweep_knives, sweep_yaws=args.sweep_yaws, margin=args.margin,
-                 robust_stride=args.robust_stride, dims_noise_cm=args.dims_noise, yaw_noise_deg=args.yaw_noise,
-                 frictions=tuple(args.frictions), timestep=args.timestep, curve_block=args.curve_block,
-                 curve_orders=args.curve_orders)
+    """The sizes asked for: each option given, else the quick or (``--full``) the full study's."""
+    base = FULL if args.full else QUICK
+
+    def pick(value, default):
+        return default if value is None else value
+
+    return Sizes(knives=tuple(args.knife) if args.knife else base.knives,
+                 yaws=tuple(args.yaws) if args.yaws else base.yaws, tasks=tuple(args.tasks),
+                 off_grid_offset_deg=base.off_grid_offset_deg,
+                 sweep_knives=pick(args.sweep_knives, base.sweep_knives),
+                 sweep_yaws=pick(args.sweep_yaws, base.sweep_yaws), margin=pick(args.margin, base.margin),
+                 robust_stride=pick(args.robust_stride, base.robust_stride),
+                 dims_noise_cm=pick(args.dims_noise, base.dims_noise_cm),
+                 yaw_noise_deg=pick(args.yaw_noise, base.yaw_noise_deg),
+                 frictions=tuple(pick(args.frictions, base.frictions)), timestep=pick(args.timestep, base.timestep),
+                 curve_block=pick(args.curve_block, base.curve_block),
+                 curve_orders=pick(args.curve_orders, base.curve_orders))
 
 
 def run(args: argparse.Namespace) -> int:

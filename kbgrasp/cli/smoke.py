@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 
 from kbgrasp.cli.options import add_json, add_knife, add_tasks, add_yaws, knives_or_default
+from kbgrasp.files import check_output, write_json
 from kbgrasp.knife.dims import knife_label
 
 DEFAULT_KNIVES = ("train-1", "train-3", "train-6")
@@ -27,8 +27,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_knife(parser, default=",".join(DEFAULT_KNIVES))
     add_yaws(parser, default_help=",".join(f"{y:g}" for y in DEFAULT_YAWS))
     add_tasks(parser)
-    parser.add_argument("--noslip", type=int, default=3, metavar="N",
-                        help="MuJoCo noslip_iterations (default: 3; 0 turns NoSlip off)")
+    parser.add_argument("--noslip", type=int, default=None, metavar="N",
+                        help="MuJoCo noslip_iterations in every stage (default: the scene's per-stage "
+                             "settings, models/README.md; 0 turns NoSlip off)")
     add_json(parser)
     parser.set_defaults(func=run)
 
@@ -47,16 +48,19 @@ def _row(trial) -> dict:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from kbgrasp.sim.scene import DEFAULT_PHYSICS, Physics
     from kbgrasp.sim.smoke import run_smoke
 
-    if args.noslip < 0:
+    if args.noslip is not None and args.noslip < 0:
         raise ValueError(f"--noslip must be >= 0, got {args.noslip}")
+    physics = DEFAULT_PHYSICS if args.noslip is None else Physics(
+        noslip_iterations=args.noslip, noslip_wrap=args.noslip, noslip_unheld=args.noslip)
     knives = knives_or_default(args.knife, DEFAULT_KNIVES)
     yaws = args.yaws or list(DEFAULT_YAWS)
     total = len(knives) * len(yaws) * len(args.tasks)
     rows = []
     print(f"{'knife':<14} {'yaw':>6} {'task':<9} {'result':<6} {'drop mm':>8} {'rot deg':>8}  note")
-    trials = run_smoke(knives, yaws, args.tasks, args.noslip)
+    trials = run_smoke(knives, yaws, args.tasks, physics)
     for trial in tqdm(trials, total=total, desc="smoke grasps", unit="grasp", leave=False,
                       disable=None):
         row = _row(trial)
@@ -65,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
         tqdm.write(f"{row['name']:<14} {row['yaw_deg']:>6g} {row['task']:<9} {'pass' if row['success'] else 'FAIL':<6} "
                    f"{row['drop_mm']:>8.2f} {row['rotation_deg']:>8.2f}  {note}")
     passed = sum(r["success"] for r in rows)
-    print(f"{passed}/{len(rows)} smoke grasps held the knife (NoSlip iterations: {args.noslip})")
+    noslip = "per stage" if args.noslip is None else args.noslip
+    print(f"{passed}/{len(rows)} smoke grasps held the knife (NoSlip iterations: {noslip})")
     if args.json:
-        args.json.write_text(json.dumps({"trials": rows, "summary": {"trials": len(rows), "passed": passed}}, indent=2))
+        write_json(args.json, {"trials": rows, "summary": {"trials": len(rows), "passed": passed}}, "--json")
     return 0 if passed == len(rows) else 1

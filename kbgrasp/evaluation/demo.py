@@ -16,8 +16,9 @@ from typing import Any
 
 from kbgrasp.errors import UserError
 from kbgrasp.evaluation.experiments import Sizes, evaluate
+from kbgrasp.evaluation.sizes import DEMO_QUICK, DemoSize
 from kbgrasp.evaluation.report import evaluation_tables
-from kbgrasp.knife.dims import NOVEL_KNIVES, PRESETS, TRAINING_KNIVES, TRAINING_YAWS_DEG
+from kbgrasp.knife.dims import NOVEL_KNIVES, PRESETS, TRAINING_KNIVES
 from kbgrasp.knowledge.collect import build_slots, collect
 from kbgrasp.knowledge.store import KnowledgeBase, check_database_path
 from kbgrasp.planner.build import NetworkParameters, build_codebook, DEFAULT_NAME
@@ -70,17 +71,33 @@ def check_demo_dir(out: Path, seed: int) -> Path:
     return db
 
 
-def run_demo(out: Path, seed: int = 0, workers: int = 1,
+def peak_rss_mb() -> float:
+    """The largest resident set of this process or any of its finished children [MB]."""
+    import resource
+
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return max(own, children) / 1024.0  # Linux reports KiB
+
+
+def run_demo(out: Path, seed: int = 0, workers: int = 1, size: DemoSize = DEMO_QUICK,
              say: Callable[[str], None] = print) -> Path | None:
-    """The whole pipeline into ``out``; the report's path, or None if the collection was
-    interrupted (its finished slots are kept; a rerun resumes)."""
+    """The whole pipeline into ``out`` at ``size``; the report's path, or None if the
+    collection was interrupted (its finished slots are kept; a rerun resumes).
+
+    The cost is measured as the issue brief asks: wall time x the bare arm's steps/s,
+    measured at the start of the run (:mod:`kbgrasp.robot.yardstick`)."""
+    from kbgrasp.robot.yardstick import bare_arm_steps_per_second
+
     db = check_demo_dir(out, seed)
     out.mkdir(parents=True, exist_ok=True)
+    bare = bare_arm_steps_per_second()
     steps: dict[str, float] = {}
     started = time.perf_counter()
 
-    t = _step(say, "collect: the 432 candidates (finished slots are kept)")
-    slots = build_slots([PRESETS[k] for k in TRAINING_KNIVES], TRAINING_YAWS_DEG, list(Task))
+    n_slots = len(TRAINING_KNIVES) * len(size.collect_yaws) * len(Task)
+    t = _step(say, f"collect: {n_slots} candidates ({size.name} size; finished slots are kept)")
+    slots = build_slots([PRESETS[k] for k in TRAINING_KNIVES], size.collect_yaws, list(Task))
     summary = collect(db, slots, seed, workers=workers)
     steps["collect"] = time.perf_counter() - t
     if summary["run"]["interrupted"]:
@@ -96,11 +113,11 @@ def run_demo(out: Path, seed: int = 0, workers: int = 1,
     say(f"built codebook {DEFAULT_NAME!r} from {built.candidates} candidates: {built.layers['grasp']} codes")
     steps["build"] = time.perf_counter() - t
 
-    t = _step(say, "replay: novel-1..3 x 36 yaws x 2 tasks, with updates")
+    t = _step(say, f"replay: novel-1..3 x {len(size.replay_yaws)} yaws x 2 tasks, with updates")
     rrd, replay_json = out / "replay.rrd", out / "replay.json"
     for old in (rrd, replay_json):  # this run's trials replace the last run's
         old.unlink(missing_ok=True)
-    queries = [Query(PRESETS[k], y, task) for k in NOVEL_KNIVES for y in TRAINING_YAWS_DEG for task in Task]
+    queries = [Query(PRESETS[k], y, task) for k in NOVEL_KNIVES for y in size.replay_yaws for task in Task]
     replayed = replay_knowledge_base(db, DEFAULT_NAME, queries, True, workers, rrd)
     replay_json.write_text(json.dumps({"trials": replayed["trials"], "summary": replayed["summary"]}, indent=2))
     s = replayed["summary"]
@@ -108,7 +125,7 @@ def run_demo(out: Path, seed: int = 0, workers: int = 1,
     steps["replay"] = time.perf_counter() - t
 
     t = _step(say, "evaluate: baselines, generalization, robustness, learning curve")
-    _, tables, _ = run_evaluation(db, Sizes(), seed, workers, DEFAULT_NAME, out / "evaluation")
+    _, tables, _ = run_evaluation(db, size.evaluation, seed, workers, DEFAULT_NAME, out / "evaluation")
     say(tables)
     steps["evaluate"] = time.perf_counter() - t
 
@@ -121,8 +138,13 @@ def run_demo(out: Path, seed: int = 0, workers: int = 1,
 
     with KnowledgeBase.open(db, readonly=True) as kb:
         counts = {table: kb.count(table) for table in ("slots", "attempts", "candidates")}
-    info: dict[str, Any] = {"seed": seed, "workers": workers, "cpus": os.cpu_count(),
-                            "collect_status": collect_status, "steps_s": steps, "knowledge_base": counts}
+    cost = {"bare_arm_steps_per_s": bare, "wall_s": steps["total"], "bare_arm_steps": bare * steps["total"],
+            "peak_rss_mb": peak_rss_mb()}
+    info: dict[str, Any] = {"seed": seed, "workers": workers, "cpus": os.cpu_count(), "size": size.name,
+                            "collect_status": collect_status, "steps_s": steps, "knowledge_base": counts,
+                            "cost": cost}
+    say(f"\n{size.name} demo: {cost['wall_s']:.0f} s wall x {bare:,.0f} bare-arm steps/s = "
+        f"{cost['bare_arm_steps']:.2e} bare-arm-step equivalents; peak resident memory {cost['peak_rss_mb']:.0f} MB")
     return write_report(out, info, media)
 
 

@@ -311,6 +311,16 @@ def _screenshot_moment(shot: dict[str, Any], shown: Sequence[dict[str, Any]]) ->
     return "in the trial"
 
 
+def _cost_lines(cost: dict[str, float] | None) -> list[str]:
+    """The run's cost in bare-arm-step equivalents (wall x the bare arm's steps/s, same run)."""
+    if not cost:
+        return []
+    return [(f"Cost: {cost['wall_s']:.0f} s wall x {cost['bare_arm_steps_per_s']:,.0f} bare-arm steps/s "
+             f"(measured at the start of this run) = {cost['bare_arm_steps']:.2e} bare-arm-step equivalents "
+             f"(target for the default size: <= 3e7); peak resident memory {cost['peak_rss_mb']:.0f} MB "
+             "(target: < 2 GB)."), ""]
+
+
 def write_report(out: Path, info: dict[str, Any], media: dict[str, Any]) -> Path:
     """``out/report.md`` from ``out/replay.json``, ``out/evaluation/evaluation.json`` and the media."""
     import json
@@ -339,10 +349,12 @@ def write_report(out: Path, info: dict[str, Any], media: dict[str, Any]) -> Path
     layers = cb["parameters"].get("layers", {})
     md = [
         "# kbgrasp demo report", "",
-        (f"Made by `kbgrasp demo --out {out} --workers {info['workers']} --seed {info['seed']}` on a machine "
+        (f"Made by `kbgrasp demo --out {out} --workers {info['workers']} --seed {info['seed']}"
+        f"{' --full' if info.get('size') == 'full' else ''}` ({info.get('size', 'full')} size) on a machine "
         f"with {info['cpus']} CPU(s), in {steps['total'] / 60:.1f} min. Every figure below is measured in "
         "this run, except those marked as the paper's or as a target; `evaluation/evaluation.json` and "
         "`replay.json` hold every trial."), "",
+        *_cost_lines(info.get("cost")),
         "| step | wall time [s] |", "|---|---:|",
         *[f"| {name} | {seconds:.0f} |" for name, seconds in steps.items()], "",
         "## Knowledge base and codebook", "",

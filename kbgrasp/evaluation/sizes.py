@@ -47,3 +47,33 @@ class Sizes:
         d["knives"] = [list(k.as_cm) for k in self.knives]
         d["tasks"] = [t.value for t in self.tasks]
         return d
+
+    def trials(self) -> int:
+        """How many trials an evaluation of these sizes runs (``plan`` makes them)."""
+        queries = len(self.knives) * len(self.yaws) * len(self.tasks)
+        robust = len(self.knives) * len(self.yaws[::self.robust_stride]) * len(self.tasks)
+        comparison = 6 * queries  # nearest, k-means, k-medoids, random, ours, ours with updates
+        sweep = 2 * self.sweep_knives * self.sweep_yaws * len(self.tasks)
+        return comparison + queries + sweep + (2 + len(self.frictions)) * robust + self.curve_orders * queries
+
+
+# The full study (``--full``): the Table IV knives at all 36 training yaws, 3 184 trials.
+FULL = Sizes()
+# The first run's size (the default): the same experiments on 4 yaws, 2 sweep knives, one
+# learning order -- every part of the report is there, at about a twelfth of the cost.
+QUICK = Sizes(yaws=(0.0, 90.0, 180.0, 270.0), sweep_knives=2, sweep_yaws=1, robust_stride=2, curve_block=6,
+              curve_orders=1)
+
+
+@dataclass(frozen=True)
+class DemoSize:
+    """What ``kbgrasp demo`` runs: the collection's and the replay's yaws, the evaluation's sizes."""
+
+    name: str
+    collect_yaws: tuple[float, ...]  # the six Table III knives x these x both tasks
+    replay_yaws: tuple[float, ...]  # the three Table IV knives x these x both tasks, with updates
+    evaluation: Sizes
+
+
+DEMO_FULL = DemoSize("full", TRAINING_YAWS_DEG, TRAINING_YAWS_DEG, FULL)
+DEMO_QUICK = DemoSize("quick", TRAINING_YAWS_DEG[::3], TRAINING_YAWS_DEG[::6], QUICK)

@@ -81,13 +81,15 @@ class TrialResult:
 class Simulation:
     """One trial's live state: model, data, hand controller and the measurements protocols use."""
 
-    def __init__(self, scene: Scene, log: TrialLog | None = None) -> None:
+    def __init__(self, scene: Scene, log: TrialLog | None = None, grip: str = "pinch") -> None:
         self.scene = scene
         self.model = scene.model
         self.data = scene.new_data()
         self.hand = BarrettHandController(self.model, HAND_PREFIX)
         self.ik = PalmIK()
         self.log = log
+        self.physics = scene.physics
+        self.grip = grip  # "pinch" (the blade between fingertips) or "wrap" (the handle in the hand)
         self.stage = "reach"
         self.metrics: dict[str, dict[str, float]] = {}
         self.step_time = 0.0
@@ -96,6 +98,8 @@ class Simulation:
         self._knife = self.model.body(KNIFE_BODY).id
         self._palm = self.model.site(PALM_SITE).id
         self._hand_geoms = {i for i in range(self.model.ngeom) if self.model.geom(i).name.startswith(HAND_PREFIX)}
+        self._hand_geom_mask = np.zeros(self.model.ngeom, dtype=bool)
+        self._hand_geom_mask[list(self._hand_geoms)] = True
         self._part_of = {gid: part for part, ids in scene.knife_geom_ids.items() for gid in ids}
         self.reference: tuple[np.ndarray, np.ndarray] | None = None
         self._board = self.model.geom(BOARD_GEOM).id
@@ -106,6 +110,18 @@ class Simulation:
         self._board_mask = np.zeros(self.model.ngeom, dtype=bool)
         self._board_mask[self._board] = True
         self._wrench = np.zeros(6)
+        self._fault_warnings = np.array([int(w) for w in FAULT_WARNINGS])
+        self._elliptic = self.model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+
+    @property
+    def stage(self) -> str:
+        """The running stage; entering one applies its solver settings (:meth:`Physics.noslip_for`)."""
+        return self._stage
+
+    @stage.setter
+    def stage(self, name: str) -> None:
+        self._stage = name
+        self.model.opt.noslip_iterations = self.physics.noslip_for(name, self.grip)
 
     # -- time stepping ----------------------------------------------------------------
 
@@ -182,11 +198,12 @@ class Simulation:
                 **{f"f{i + 1}_speed": v for i, v in enumerate(speed)}}
 
     def _check_faults(self) -> None:
-        if not np.all(np.isfinite(self.data.qpos)):
+        if not np.isfinite(self.data.qpos).all():
             raise StageFailure(self.stage, "simulation fault: NaN in qpos")
-        for w in FAULT_WARNINGS:
-            if self.data.warning[w].number:
-                raise StageFailure(self.stage, f"simulation fault: MuJoCo warning {mujoco.mjtWarning(w).name}")
+        counts = self.data.warning.number[self._fault_warnings]
+        if counts.any():
+            w = int(self._fault_warnings[np.flatnonzero(counts)[0]])
+            raise StageFailure(self.stage, f"simulation fault: MuJoCo warning {mujoco.mjtWarning(w).name}")
 
     def _record(self) -> None:
         if self.log is None:
@@ -246,9 +263,14 @@ class Simulation:
         ref_pos, ref_mat = self.reference
         return float(np.linalg.norm(pos - ref_pos)), rotation_angle(ref_mat, mat)
 
-    def knife_contacts(self) -> list[tuple[str, str, float, np.ndarray]]:
-        """Contacts on the knife: (knife part, other geom name, normal force [N], world position)."""
-        return [self._contact(i) for i in self._contacts_with(self._knife_geom_mask)]
+    def knife_contacts(self, hand: bool | None = None) -> list[tuple[str, str, float, np.ndarray]]:
+        """Contacts on the knife: (knife part, other geom name, normal force [N], world position);
+        ``hand`` True/False keeps only those with / without a hand geom (None: all)."""
+        found = self._contacts_with(self._knife_geom_mask)
+        if hand is not None and found.size:
+            with_hand = self._hand_geom_mask[self.data.contact.geom[found]].any(axis=1)
+            found = found[with_hand if hand else ~with_hand]
+        return [self._contact(i) for i in found]
 
     def _contacts_with(self, geom_mask: np.ndarray) -> np.ndarray:
         """Indices of the active contacts that involve a geom where ``geom_mask`` is true."""
@@ -266,13 +288,27 @@ class Simulation:
 
     def board_force(self) -> tuple[float, set[str]]:
         """Normal force [N] the cutting board puts on the knife, and the knife parts it touches."""
-        total, parts = 0.0, set()
-        for i in self._contacts_with(self._board_mask):
-            if not self._knife_geom_mask[self.data.contact.geom[i]].any():
-                continue  # the board against the hand: hand_touches_board's business
-            part, _, force, _ = self._contact(i)
+        found = self._contacts_with(self._board_mask)
+        if found.size == 0:
+            return 0.0, set()
+        pairs = self.data.contact.geom[found]
+        on_knife = self._knife_geom_mask[pairs].any(axis=1)  # the board against the hand: hand_touches_board's
+        found, pairs = found[on_knife], pairs[on_knife]
+        if not self._elliptic:
+            total, parts = 0.0, set()
+            for i in found:
+                part, _, force, _ = self._contact(i)
+                total += force
+                parts.add(part)
+            return total, parts
+        # Elliptic cones: a contact's force in its own frame is its efc_force block, normal first
+        # (what mj_contactForce copies out), so one gather replaces a call per contact.
+        address = self.data.contact.efc_address[found]
+        forces = np.where(address >= 0, self.data.efc_force[np.maximum(address, 0)], 0.0).tolist()
+        total = 0.0
+        for force in forces:
             total += force
-            parts.add(part)
+        parts = {self._part_of[g1] if g1 in self._part_of else self._part_of[g2] for g1, g2 in pairs.tolist()}
         return total, parts
 
     def board_force_total(self) -> float:
@@ -303,10 +339,11 @@ class Simulation:
 
 
 def execute(scene: Scene, grasp: Grasp, protocol, approach_distance: float = 0.08,
-            log: TrialLog | None = None) -> TrialResult:
-    """Run ``grasp`` on the scene's knife, then ``protocol(sim)`` (see :mod:`kbgrasp.sim.protocols`)."""
+            log: TrialLog | None = None, grip: str = "pinch") -> TrialResult:
+    """Run ``grasp`` on the scene's knife, then ``protocol(sim)`` (see :mod:`kbgrasp.sim.protocols`);
+    ``grip`` ("pinch" or "wrap") picks the held stages' solver settings."""
     wall_start = time.perf_counter()
-    sim = Simulation(scene, log)
+    sim = Simulation(scene, log, grip)
     measured = None
     try:
         _reach_and_grasp(sim, grasp, approach_distance)

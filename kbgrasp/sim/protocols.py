@@ -92,7 +92,7 @@ class SlipMonitor:
 
 
 def _foreign_contacts(sim: Simulation) -> set[str]:
-    return {other for _, other, force, _ in sim.knife_contacts() if not sim.is_hand_geom(other) and force > 0.0}
+    return {other for _, other, force, _ in sim.knife_contacts(hand=False) if force > 0.0}
 
 
 def delivery(sim: Simulation) -> None:

@@ -100,14 +100,31 @@ class Placement:
         return 1 if float(self.face_normal_xy @ (-np.asarray(knife_pos_xy))) >= 0.0 else -1
 
 
+# Stages in which the hand holds the knife off the foam (kbgrasp.sim.protocols). MuJoCo's
+# NoSlip post-solver is a global option that may change between steps; it is what keeps a
+# held knife from creeping in the hand, and it is all cost while nothing is held.
+HELD_STAGES = frozenset({"lift", "hold", "carry", "handover", "stroke"})
+
+
 @dataclass(frozen=True)
 class Physics:
     """The simulator's settings, apart from what is placed (models/README.md says why)."""
 
     timestep: float = 0.002  # [s]
-    noslip_iterations: int = 3
+    noslip_iterations: int = 3  # while a pinch holds the knife (HELD_STAGES, the blade between fingertips)
     impratio: float = 10.0
     friction_scale: float = 1.0  # scales every friction coefficient (robustness studies)
+    noslip_wrap: int | None = None  # while a wrap holds it (the handle in the hand); None: noslip_iterations
+    noslip_unheld: int | None = None  # before the lift (reach, approach, close); None: noslip_iterations
+    noslip_tolerance: float = 1e-6  # MuJoCo's default
+
+    def noslip_for(self, stage: str, grip: str = "pinch") -> int:
+        """NoSlip iterations for ``stage`` of a grasp whose ``grip`` is "pinch" or "wrap"."""
+        if stage not in HELD_STAGES:
+            return self.noslip_iterations if self.noslip_unheld is None else self.noslip_unheld
+        if grip == "wrap" and self.noslip_wrap is not None:
+            return self.noslip_wrap
+        return self.noslip_iterations
 
 
 DEFAULT_PHYSICS = Physics()
@@ -242,6 +259,7 @@ def build_scene_spec(placement: Placement, physics: Physics = DEFAULT_PHYSICS) -
     opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     opt.impratio = physics.impratio
     opt.noslip_iterations = physics.noslip_iterations
+    opt.noslip_tolerance = physics.noslip_tolerance
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 720
     spec.worldbody.add_light(name="top", pos=[0.5, 0, 2.0], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8])

@@ -14,6 +14,7 @@ from kbgrasp.sim import protocols
 from kbgrasp.sim.execution import TrialResult, execute
 from kbgrasp.sim.grasp import Grasp
 from kbgrasp.sim.templates import side_wrap, top_pinch
+from kbgrasp.sim.trial import GRIPS
 from kbgrasp.knife.dims import KnifeDims
 from kbgrasp.sim.scene import DEFAULT_PHYSICS, KnifePose, Physics, Placement, build_scene
 from kbgrasp.tasks import Task
@@ -36,12 +37,12 @@ class SmokeTrial:
 
 
 def run_smoke(knives: Iterable[KnifeDims], yaws: Iterable[float], tasks: Iterable[Task],
-              noslip_iterations: int = DEFAULT_PHYSICS.noslip_iterations) -> Iterator[SmokeTrial]:
+              physics: Physics = DEFAULT_PHYSICS) -> Iterator[SmokeTrial]:
     """Run the scripted grasp for every knife x yaw x task, yielding each trial as it ends."""
     tasks = list(tasks)
     for knife in knives:
         for yaw in yaws:
-            scene = build_scene(Placement(knife, yaw), Physics(noslip_iterations=noslip_iterations))
+            scene = build_scene(Placement(knife, yaw), physics)
             for task in tasks:
                 grasp = scripted_grasp(scene.pose, task)
-                yield SmokeTrial(knife, yaw, task, execute(scene, grasp, protocols.smoke))
+                yield SmokeTrial(knife, yaw, task, execute(scene, grasp, protocols.smoke, grip=GRIPS[task]))

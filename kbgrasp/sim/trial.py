@@ -19,6 +19,7 @@ from kbgrasp.sim.scene import DEFAULT_PHYSICS, Physics, Placement, Scene, build_
 from kbgrasp.tasks import Task
 
 PROTOCOLS = {Task.DELIVERY: protocols.delivery, Task.TOOL_USE: protocols.tool_use}
+GRIPS = {Task.DELIVERY: "pinch", Task.TOOL_USE: "wrap"}  # how each task's grasp holds the knife
 
 
 @dataclass
@@ -41,5 +42,5 @@ def run_trial(scene: Scene | Placement, task: Task, grasp: Grasp | np.ndarray,
         scene = build_scene(scene, physics)
     grasp = grasp if isinstance(grasp, Grasp) else Grasp.from_vector(grasp)
     log = TrialLog() if record else None
-    result = execute(scene, grasp, PROTOCOLS[task], log=log)
+    result = execute(scene, grasp, PROTOCOLS[task], log=log, grip=GRIPS[task])
     return TrialRecord(scene.placement, scene.physics, task, grasp.as_vector(), result, log)
