@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 
 from kbgrasp.cli.options import add_json, add_knife, add_tasks, add_yaws, knives_or_default
-from kbgrasp.files import check_output, write_json
 from kbgrasp.knife.dims import knife_label
 
 DEFAULT_KNIVES = ("train-1", "train-3", "train-6")
@@ -72,5 +72,5 @@ def run(args: argparse.Namespace) -> int:
     noslip = "per stage" if args.noslip is None else args.noslip
     print(f"{passed}/{len(rows)} smoke grasps held the knife (NoSlip iterations: {noslip})")
     if args.json:
-        write_json(args.json, {"trials": rows, "summary": {"trials": len(rows), "passed": passed}}, "--json")
+        args.json.write_text(json.dumps({"trials": rows, "summary": {"trials": len(rows), "passed": passed}}, indent=2))
     return 0 if passed == len(rows) else 1
