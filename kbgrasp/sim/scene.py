@@ -114,9 +114,12 @@ class Physics:
     noslip_iterations: int = 3  # while a pinch holds the knife (HELD_STAGES, the blade between fingertips)
     impratio: float = 10.0
     friction_scale: float = 1.0  # scales every friction coefficient (robustness studies)
-    noslip_wrap: int | None = None  # while a wrap holds it (the handle in the hand); None: noslip_iterations
-    noslip_unheld: int | None = None  # before the lift (reach, approach, close); None: noslip_iterations
-    noslip_tolerance: float = 1e-6  # MuJoCo's default
+    # While a wrap holds the knife (the handle in the hand) and before the lift (reach,
+    # approach, close): no NoSlip. None would mean noslip_iterations. The paired comparison of
+    # benchmarks/physics_paired.py (models/README.md) flipped 0 of 528 grasps and halved the cost.
+    noslip_wrap: int | None = 0
+    noslip_unheld: int | None = 0
+    noslip_tolerance: float = 1e-5  # MuJoCo's default is 1e-6; the pinch's creep is the same at 1e-5
 
     def noslip_for(self, stage: str, grip: str = "pinch") -> int:
         """NoSlip iterations for ``stage`` of a grasp whose ``grip`` is "pinch" or "wrap"."""
