@@ -18,7 +18,7 @@ def test_noslip_follows_stage_and_grip():
     assert [p.noslip_for(s) for s in ("reach", "approach", "close")] == [0, 0, 0]
     assert {p.noslip_for(s, "pinch") for s in HELD_STAGES} == {3}
     assert {p.noslip_for(s, "wrap") for s in HELD_STAGES} == {1}
-    same = Physics(noslip_iterations=2)  # None: one value everywhere
+    same = Physics(noslip_iterations=2, noslip_wrap=None, noslip_unheld=None)  # None: one value everywhere
     assert {same.noslip_for(s, g) for s in HELD_STAGES | {"reach"} for g in ("pinch", "wrap")} == {2}
 
 
