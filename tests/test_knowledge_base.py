@@ -1,6 +1,7 @@
 """The grasp knowledge base without simulation: round trips, schema checks, refusals, exports."""
 
 import hashlib
+import re
 import sqlite3
 import subprocess
 import sys
@@ -182,11 +183,15 @@ def test_another_schema_version_is_refused_and_untouched(kb_path):
     assert _digest(kb_path) == digest
 
 
-@pytest.mark.parametrize("content", [b"not a database at all\n" * 50, b"", b"SQLite format 3\x00" + b"\xff" * 4000])
-def test_a_corrupt_file_is_refused_and_untouched(tmp_path, content):
+@pytest.mark.parametrize("content, words", [
+    (b"not a database at all\n" * 50, "not a kbgrasp knowledge base (not an SQLite file)"),
+    (b"", "not a kbgrasp knowledge base (an empty file)"),
+    (b"SQLite format 3\x00" + b"\xff" * 4000, "is a damaged knowledge base"),
+])
+def test_a_corrupt_file_is_refused_and_untouched(tmp_path, content, words):
     path = tmp_path / "kb.sqlite"
     path.write_bytes(content)
-    with pytest.raises(UserError, match="not a kbgrasp knowledge base"):
+    with pytest.raises(UserError, match=re.escape(words)):
         KnowledgeBase.open(path, create=True)
     assert path.read_bytes() == content
     assert sorted(p.name for p in tmp_path.iterdir()) == ["kb.sqlite"]

@@ -88,6 +88,25 @@ NOVEL_KNIVES = tuple(f"novel-{i}" for i in range(1, 4))
 TRAINING_YAWS_DEG = tuple(float(10 * i) for i in range(36))
 
 
+def canonical_yaw(yaw_deg: float) -> float:
+    """The yaw as one number in [0, 360) [deg]: 720 -> 0, -90 -> 270, -0 -> 0.
+
+    A yaw already in [0, 360) comes back unchanged, bit for bit (``%`` of floats is exact
+    there), so every ordinary slot keeps its key and its seeded grasps. A yaw that would
+    print as 360 (``359.9999999``) is 0.
+
+    Raises:
+        ValueError: the yaw is not a finite number.
+    """
+    yaw = float(yaw_deg)
+    if not math.isfinite(yaw):
+        raise ValueError(f"yaw {yaw_deg!r} must be a finite number of degrees")
+    yaw %= 360.0
+    if yaw == 0.0 or f"{yaw:g}" == "360":
+        return 0.0
+    return yaw
+
+
 def parse_knife(text: str) -> KnifeDims:
     """A preset name (``train-1`` ... ``novel-3``) or ``L,W,T`` in cm.
 

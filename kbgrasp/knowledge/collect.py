@@ -6,11 +6,16 @@ its :class:`~kbgrasp.knowledge.collection.SlotOutcome`, and the driver is the on
 of the database (one transaction per slot) and of the ``.rrd`` file. A slot's attempts
 depend only on the seed and the slot (:func:`~kbgrasp.knowledge.collection.slot_rng`),
 and exports are sorted, so the result does not depend on the worker count or on resumes.
+
+SIGINT/SIGTERM (:mod:`kbgrasp.interrupt`) stop the run at the next trial boundary: a
+slot running here stops between two attempts, pool workers are stopped, and every slot
+finished so far is already committed. An unfinished slot leaves nothing behind.
 """
 
 from __future__ import annotations
 
 import contextlib
+import multiprocessing as mp
 import re
 import time
 from collections import Counter
@@ -18,20 +23,25 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from kbgrasp.knife.dims import KnifeDims, knife_label
+from kbgrasp import interrupt
+from kbgrasp.knife.dims import KnifeDims, canonical_yaw, knife_label
 from kbgrasp.knowledge.collection import DEFAULT_MAX_ATTEMPTS, Slot, SlotOutcome, collect_slot
-from kbgrasp.knowledge.store import KnowledgeBase, SlotStatus
+from kbgrasp.knowledge.store import KnowledgeBase, SlotStatus, check_seed
 from kbgrasp.tasks import Task
 from kbgrasp.workers import spawn_pool
 
 
+POLL_S = 0.2  # [s] how often the driver looks for a stop request while the pool works
+
+
 def build_slots(knives: Sequence[KnifeDims], yaws: Sequence[float], tasks: Sequence[Task]) -> list[Slot]:
-    """Every (knife, yaw, task) in the given order, duplicates (same key) dropped."""
+    """Every (knife, yaw, task) in the given order, yaws taken to [0, 360), duplicates
+    (same key: ``-0`` and ``720`` are ``0``) dropped."""
     seen: dict[str, Slot] = {}
     for knife in knives:
         for yaw in yaws:
             for task in tasks:
-                slot = Slot(knife, float(yaw), Task(task))
+                slot = Slot(knife, canonical_yaw(yaw), Task(task))
                 seen.setdefault(slot.key, slot)
     return list(seen.values())
 
@@ -49,21 +59,36 @@ def _run_slot(job: tuple[Slot, int, int, bool]) -> SlotOutcome:
 def run_slots(slots: Sequence[Slot], seed: int, max_attempts: int, workers: int,
               record: bool = False) -> Iterator[SlotOutcome]:
     """Outcomes of ``slots`` as they finish (any order). Close the iterator (or let an
-    exception pass through it) and the pool is terminated."""
+    exception pass through it) and the pool is terminated. A stop request raises
+    :class:`~kbgrasp.interrupt.Interrupted` at the next boundary (between two attempts here,
+    within :data:`POLL_S` with a pool)."""
     jobs = [(slot, seed, max_attempts, record) for slot in slots]
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
+            interrupt.check()
             yield _run_slot(job)
         return
     pool = spawn_pool(min(workers, len(jobs)))
     try:
-        yield from pool.imap_unordered(_run_slot, jobs, chunksize=1)
+        results = pool.imap_unordered(_run_slot, jobs, chunksize=1)
+        for _ in jobs:
+            yield _next_result(results)
         pool.close()
     except BaseException:
         pool.terminate()
         raise
     finally:
         pool.join()
+
+
+def _next_result(results) -> SlotOutcome:
+    """The next finished slot of the pool, looking for a stop request while waiting."""
+    while True:
+        interrupt.check()
+        try:
+            return results.next(timeout=POLL_S)
+        except mp.TimeoutError:
+            continue
 
 
 def trial_id(slot: Slot, attempt: int) -> str:
@@ -143,11 +168,16 @@ def collect(db: Path, slots: Sequence[Slot], seed: int, max_attempts: int = DEFA
     return the summary (:func:`summarize`, plus ``run``: what this run did).
 
     ``progress(done, total, run)`` is called once before the first slot and after each.
-    A Ctrl-C stops at the next slot boundary: every finished slot is kept, and the summary
-    says ``run["interrupted"]``.
+    SIGINT/SIGTERM stop at the next trial boundary: every finished slot is kept, and the
+    summary says ``run["interrupted"]``.
+
+    Raises:
+        UserError: the seed is not in [0, 2^63) (checked before the file is opened or
+            created), or the knowledge base cannot be used.
     """
     started = time.perf_counter()
-    with KnowledgeBase.open(db, create=True) as kb:
+    seed = check_seed(seed)
+    with KnowledgeBase.open(db, create=True) as kb, interrupt.at_boundaries():
         kb.bind_seed(seed)
         finished = kb.finished_slots()
         todo = [s for s in slots if not is_finished(finished.get(s.key), max_attempts)]

@@ -18,8 +18,10 @@ from functools import cached_property
 
 import numpy as np
 
+from kbgrasp import interrupt
 from kbgrasp.knife.dims import KnifeDims
 from kbgrasp.knowledge import DEFAULT_MAX_ATTEMPTS
+from kbgrasp.knowledge.keys import slot_key
 from kbgrasp.psi import PSI_WIDTH, task_code
 from kbgrasp.sim import templates
 from kbgrasp.sim.execution import TrialLog, TrialResult
@@ -58,9 +60,8 @@ class Slot:
 
     @property
     def key(self) -> str:
-        """A stable text key, e.g. ``29.6,8.4,2.8|30|delivery``."""
-        length, width, thickness = self.knife.as_cm
-        return f"{length:g},{width:g},{thickness:g}|{self.yaw_deg:g}|{self.task.value}"
+        """A stable text key, e.g. ``29.6,8.4,2.8|30|delivery`` (:func:`kbgrasp.knowledge.keys.slot_key`)."""
+        return slot_key(self.knife.as_cm, self.yaw_deg, self.task.value)
 
 
 def slot_rng(seed: int, slot: Slot) -> np.random.Generator:
@@ -142,6 +143,8 @@ def collect_slot(slot: Slot, seed: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS
         physics: the simulator's settings (what is placed comes from ``slot``).
 
     The scene is built once; each attempt is a :func:`~kbgrasp.sim.trial.run_trial` on it.
+    A stop request (SIGINT/SIGTERM, :mod:`kbgrasp.interrupt`) ends the slot between two
+    attempts with :class:`~kbgrasp.interrupt.Interrupted`: an unfinished slot is not stored.
     """
     if max_attempts < 1:
         raise ValueError(f"max_attempts must be >= 1, got {max_attempts}")
@@ -149,6 +152,7 @@ def collect_slot(slot: Slot, seed: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS
     rng = slot_rng(seed, slot)
     outcome = SlotOutcome(slot, seed, physics=physics)
     for index in range(max_attempts):
+        interrupt.check()
         grasp = sample_grasp(rng, scene.pose, slot.task, index)
         trial = run_trial(scene, slot.task, grasp, record=record)
         result, log = trial.result, trial.log

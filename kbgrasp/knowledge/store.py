@@ -19,9 +19,12 @@ finds and what later stages learn from it (docs/collection.md, "Knowledge base")
   with their schema, parameters (JSON) and creation time; the latest of a name wins.
 
 A slot is written in one transaction (its slot row, attempts and candidate together),
-so a crash or a kill loses only slots that were still running. The schema version is
-checked on open: a file of another version, or one that is not a kbgrasp knowledge base,
-is refused with :class:`~kbgrasp.errors.UserError` before anything is written to it.
+so a crash or a kill loses only slots that were still running; a transaction whose
+COMMIT fails (a full disk) is rolled back. Every file is validated on open without
+trusting what ``kb_meta`` claims (:mod:`kbgrasp.knowledge.dbfile`: header, every table
+and column, the schema version, ``PRAGMA quick_check``), and a file that fails is refused
+with :class:`~kbgrasp.knowledge.dbfile.KnowledgeBaseError` before anything is written to
+it. :func:`inspect` is ``kbgrasp kb check``: the same checks and more, reported, not raised.
 
 Exports (:func:`export`) list candidates in a canonical order (knife dims, yaw, task),
 never insertion order, and write floats exactly, so the same collection gives the same
@@ -31,6 +34,7 @@ bytes whatever the worker count or resume history.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -40,7 +44,7 @@ import sqlite3
 import time
 import zipfile
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 from typing import Any, Self, TypeVar
@@ -48,15 +52,13 @@ from typing import Any, Self, TypeVar
 import numpy as np
 
 from kbgrasp import __version__
-from kbgrasp.errors import UserError
+from kbgrasp.errors import UserError, os_cause, shown
+from kbgrasp.files import check_output, write_atomic
+from kbgrasp.knowledge import dbfile
+from kbgrasp.knowledge.dbfile import APPLICATION, SCHEMA_VERSION, KnowledgeBaseError
 from kbgrasp.psi import GRASP_FIELDS, LAYOUT, PSI_WIDTH, TASK_BITS
 
 T = TypeVar("T")
-
-APPLICATION = "kbgrasp"
-SCHEMA_VERSION = 1
-SQLITE_HEADER = b"SQLite format 3\x00"
-BUSY_TIMEOUT_MS = 30_000
 
 # Column names of psi, in the paper's order (T, D, O, G); the CSV header and the KB use them.
 PSI_COLUMNS: tuple[str, ...] = (
@@ -73,7 +75,7 @@ CANONICAL_ORDER = "s.length_cm, s.width_cm, s.thickness_cm, s.yaw_deg, s.task"
 # A fixed timestamp for the .npz members, so an export's bytes do not depend on the clock.
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
-_SCHEMA_SQL = f"""
+SCHEMA_SQL = f"""
 CREATE TABLE kb_meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE slots (
     slot_key TEXT PRIMARY KEY,
@@ -176,21 +178,51 @@ def check_database_path(path: Path, must_exist: bool) -> None:
     """Refuse a database path that cannot work, before anything is created.
 
     Raises:
-        UserError: the directory is missing, not a directory or not writable; the path is
-            a directory; or (``must_exist``) there is no file.
+        UserError: the directory is missing, not a directory or cannot take a new file
+            (probed for real: a read-only mount or a full disk is refused here); the
+            path is a directory or not a regular file; or (``must_exist``) there is no file.
     """
     path = Path(path)
+    try:
+        exists = os.path.lexists(path) and os.path.exists(path)
+        is_dir = path.is_dir()
+    except OSError as exc:
+        raise KnowledgeBaseError(f"database {shown(path)}: {os_cause(exc)}", "path") from None
+    if is_dir:
+        raise KnowledgeBaseError(f"database {shown(path)} is a directory, not a file", "path")
+    if os.path.lexists(path) and not exists:
+        raise KnowledgeBaseError(f"database {shown(path)} is a symbolic link to a file that does not exist", "path")
+    if must_exist and not exists:
+        raise KnowledgeBaseError(f"no knowledge base at {shown(path)}", "path")
+    if exists and not dbfile.is_regular_file(path):
+        raise KnowledgeBaseError(f"database {shown(path)} is not a regular file", "path")
     parent = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise UserError(f"database {path} is a directory, not a file")
-    if must_exist and not path.exists():
-        raise UserError(f"no knowledge base at {path}")
     if not parent.exists():
-        raise UserError(f"database directory {parent} does not exist")
+        raise KnowledgeBaseError(f"database directory {shown(parent)} does not exist", "path")
     if not parent.is_dir():
-        raise UserError(f"database directory {parent} is not a directory")
-    if not must_exist and not os.access(parent, os.W_OK | os.X_OK):
-        raise UserError(f"database directory {parent} is not writable")
+        raise KnowledgeBaseError(f"database directory {shown(parent)} is not a directory", "path")
+    if not exists:
+        try:
+            check_output(path, "database")
+        except UserError as exc:
+            cause = "disk-full" if "disk full" in str(exc) else "read-only" if "read-only" in str(exc) else "path"
+            raise KnowledgeBaseError(str(exc), cause) from None
+
+
+def _sql(doing: str):
+    """Method decorator: SQLite errors become :class:`KnowledgeBaseError` naming the file."""
+
+    def wrap(method):
+        @functools.wraps(method)
+        def guarded(self, *args, **kwargs):
+            try:
+                return method(self, *args, **kwargs)
+            except sqlite3.Error as exc:
+                raise dbfile.classify(exc, self.path, doing) from None
+
+        return guarded
+
+    return wrap
 
 
 class KnowledgeBase:
@@ -206,32 +238,29 @@ class KnowledgeBase:
     def open(cls, path: str | Path, create: bool = False, readonly: bool = False) -> KnowledgeBase:
         """Open ``path``; with ``create`` a missing file becomes an empty knowledge base.
 
-        An existing file is validated first (an SQLite file with this application's
-        ``kb_meta`` and :data:`SCHEMA_VERSION`); a file that fails is left as it was.
+        An existing file is validated through a read-only connection first (header, the
+        whole schema, ``kb_meta``, ``PRAGMA quick_check``); a file that fails is left as
+        it was. A read-write open then takes and releases the write lock, so a locked,
+        read-only or full file is refused now, before any work.
 
         Raises:
-            UserError: the path cannot hold a database, the file is not a kbgrasp knowledge
-                base, it has another schema version, or SQLite cannot open it.
+            KnowledgeBaseError: the path cannot hold a database, or the file is not ours,
+                of another schema version, damaged, locked, read-only or on a full disk.
         """
         path = Path(path)
-        check_database_path(path, must_exist=not create)
-        if path.exists():
-            _check_header(path)
-            conn = _connect(path, readonly=True)
-            try:
-                _check_meta(conn, path)
-            finally:
-                conn.close()
-            conn = _connect(path, readonly=readonly)
+        check_database_path(path, must_exist=not create or readonly)
+        if not os.path.exists(path):
+            dbfile.create(path, SCHEMA_SQL, _initial_meta())
+        validate(path)
+        conn = dbfile.connect(path, readonly=readonly)
+        try:
             if not readonly:
+                dbfile.probe_writable(conn, path)
                 _pragmas(conn, path)
-            return cls(conn, path, readonly)
-        if readonly:
-            raise UserError(f"no knowledge base at {path}")
-        _create(path)
-        conn = _connect(path, readonly=False)
-        _pragmas(conn, path)
-        return cls(conn, path, readonly=False)
+        except BaseException:
+            conn.close()
+            raise
+        return cls(conn, path, readonly)
 
     def close(self) -> None:
         if self._conn is not None:
@@ -245,37 +274,43 @@ class KnowledgeBase:
         self.close()
 
     # -- metadata ---------------------------------------------------------------------------------
+    @_sql("reading kb_meta")
     def meta(self) -> dict[str, str]:
         return dict(self._conn.execute("SELECT key, value FROM kb_meta").fetchall())
 
     @property
     def seed(self) -> int | None:
         """The seed of the collection in this file (None before the first slot)."""
-        value = self.meta().get("seed")
-        return None if value is None else int(value)
+        return _seed_of(self.meta(), self.path)
 
+    @_sql("binding the seed")
     def bind_seed(self, seed: int) -> None:
         """Tie the file to ``seed``; a collection with another seed is refused.
 
         Resuming with another seed would mix candidates of two samplers (and give an
-        export that depends on the resume history).
+        export that depends on the resume history). Read and written in one transaction,
+        so two collections starting on one new file at once agree on a single seed.
 
         Raises:
-            UserError: the file holds a collection made with another seed.
+            UserError: the seed is not in [0, 2^63), or the file holds a collection made
+                with another seed.
         """
-        current = self.seed
-        if current is None:
-            with self._transaction():
-                self._conn.execute("INSERT INTO kb_meta (key, value) VALUES ('seed', ?)", (str(int(seed)),))
-        elif current != int(seed):
-            raise UserError(f"{self.path} holds a collection made with --seed {current}, not {seed}; "
+        seed = check_seed(seed)
+        with self._transaction() as c:
+            current = _seed_of(dict(c.execute("SELECT key, value FROM kb_meta").fetchall()), self.path)
+            if current is None:
+                c.execute("INSERT INTO kb_meta (key, value) VALUES ('seed', ?)", (str(seed),))
+        if current is not None and current != seed:
+            raise UserError(f"{shown(self.path)} holds a collection made with --seed {current}, not {seed}; "
                             "use that seed to resume, or another --db")
 
     # -- slots --------------------------------------------------------------------------------------
+    @_sql("reading the slots")
     def finished_slots(self) -> dict[str, SlotStatus]:
         rows = self._conn.execute("SELECT slot_key, success, attempts, max_attempts, seed FROM slots")
         return {key: SlotStatus(bool(s), int(a), int(m), int(seed)) for key, s, a, m, seed in rows}
 
+    @_sql("storing a slot")
     def record_slot(self, outcome: Any, max_attempts: int) -> None:
         """Write a finished :class:`kbgrasp.knowledge.collection.SlotOutcome` in one transaction.
 
@@ -316,6 +351,7 @@ class KnowledgeBase:
                     f"VALUES (?, ?, {', '.join('?' * PSI_WIDTH)}, ?)",
                     (key, int(winner.index), *map(float, psi), _json(winner.result.metrics)))
 
+    @_sql("reading the attempts")
     def attempt_rows(self, keys: Iterable[str] | None = None) -> list[dict[str, Any]]:
         """Every attempt (of the slots ``keys``, default all) as a dict, JSON fields decoded."""
         sql = ("SELECT slot_key, attempt, grasp, measured_grasp, success, stage, reason, metrics, warnings, "
@@ -325,13 +361,17 @@ class KnowledgeBase:
         for row in self._conn.execute(sql):
             if wanted is not None and row[0] not in wanted:
                 continue
-            out.append({
-                "slot_key": row[0], "attempt": row[1], "grasp": json.loads(row[2]),
-                "measured_grasp": None if row[3] is None else json.loads(row[3]), "success": bool(row[4]),
-                "stage": row[5], "reason": row[6], "metrics": json.loads(row[7]), "warnings": json.loads(row[8]),
-                "sim_time": row[9], "wall_time": row[10], "step_time": row[11]})
+            try:
+                out.append({
+                    "slot_key": row[0], "attempt": row[1], "grasp": json.loads(row[2]),
+                    "measured_grasp": None if row[3] is None else json.loads(row[3]), "success": bool(row[4]),
+                    "stage": row[5], "reason": row[6], "metrics": json.loads(row[7]),
+                    "warnings": json.loads(row[8]), "sim_time": row[9], "wall_time": row[10], "step_time": row[11]})
+            except (TypeError, ValueError) as exc:
+                raise dbfile.damaged(self.path, f"attempt {row[1]} of slot {row[0]!r} does not decode: {exc}") from None
         return out
 
+    @_sql("reading the candidates")
     def candidates(self) -> CandidateTable:
         """All candidates, in the canonical order (knife dims, yaw, task)."""
         rows = self._conn.execute(
@@ -339,21 +379,26 @@ class KnowledgeBase:
             f"{', '.join(f'c.{col}' for col in PSI_COLUMNS)} "
             f"FROM candidates c JOIN slots s USING (slot_key) ORDER BY {CANONICAL_ORDER}").fetchall()
         n = len(rows)
-        return CandidateTable(
-            psi=np.array([r[7:] for r in rows], dtype=np.float64).reshape(n, PSI_WIDTH),
-            task=np.array([r[1] for r in rows], dtype="<U8"),
-            knife=np.array([r[2:5] for r in rows], dtype=np.float64).reshape(n, 3),
-            yaw_deg=np.array([r[5] for r in rows], dtype=np.float64),
-            attempts=np.array([r[6] for r in rows], dtype=np.int64),
-            slot_key=np.array([r[0] for r in rows], dtype=str),
-        )
+        try:
+            return CandidateTable(
+                psi=np.array([r[7:] for r in rows], dtype=np.float64).reshape(n, PSI_WIDTH),
+                task=np.array([r[1] for r in rows], dtype="<U8"),
+                knife=np.array([r[2:5] for r in rows], dtype=np.float64).reshape(n, 3),
+                yaw_deg=np.array([r[5] for r in rows], dtype=np.float64),
+                attempts=np.array([r[6] for r in rows], dtype=np.int64),
+                slot_key=np.array([r[0] for r in rows], dtype=str),
+            )
+        except (TypeError, ValueError) as exc:  # a text where a number belongs: not what kbgrasp wrote
+            raise dbfile.damaged(self.path, f"a candidate row does not hold numbers: {exc}") from None
 
+    @_sql("counting rows")
     def count(self, table: str) -> int:
         if table not in ("slots", "attempts", "candidates", "codebooks"):
             raise ValueError(f"no table {table!r}")
         return int(self._conn.execute(f"SELECT COUNT(*) FROM {table}").fetchone()[0])
 
     # -- codebooks --------------------------------------------------------------------------------
+    @_sql("storing a codebook")
     def save_codebook(self, name: str, codebook: Any, parameters: Mapping[str, Any] | None = None) -> int:
         """Store ``codebook`` (a :class:`~kbgrasp.som.codebook.Codebook`, or its ``to_bytes()``
         with ``parameters['schema']``) under ``name``; returns its row id."""
@@ -368,14 +413,14 @@ class KnowledgeBase:
                 (name, SCHEMA, sqlite3.Binary(bytes(data)), _json(dict(parameters or {})), _now()))
         return int(cur.lastrowid)
 
+    @_sql("reading a codebook")
     def load_codebook(self, name: str | None = None) -> tuple[Any, dict[str, Any]]:
         """The latest codebook (of ``name``, or of any name): (Codebook, parameters).
 
         Raises:
-            UserError: there is none, or its schema is not the one this kbgrasp reads.
+            UserError: there is none, its schema is not the one this kbgrasp reads, or it
+                does not decode (damaged).
         """
-        from kbgrasp.som.codebook import SCHEMA, Codebook
-
         sql = "SELECT name, schema, data, parameters FROM codebooks"
         args: tuple = ()
         if name is not None:
@@ -384,14 +429,29 @@ class KnowledgeBase:
         row = self._conn.execute(sql + " ORDER BY id DESC LIMIT 1", args).fetchone()
         if row is None:
             which = f"named {name!r} " if name is not None else ""
-            raise UserError(f"{self.path} holds no codebook {which}".rstrip())
+            raise UserError(f"{shown(self.path)} holds no codebook {which}".rstrip())
         stored_name, schema, data, parameters = row
-        if schema != SCHEMA:
-            raise UserError(f"codebook {stored_name!r} in {self.path} has schema {schema!r}; "
-                            f"this kbgrasp reads {SCHEMA!r}")
-        return Codebook.from_bytes(bytes(data), LAYOUT), json.loads(parameters)
+        return self._decode_codebook(stored_name, schema, data, parameters)
 
-    def update_codebook(self, name: str, apply: Callable[[Any], T], n_updates: int = 1) -> tuple[Any, T]:
+    def _decode_codebook(self, name: str, schema: str, data: Any, parameters: Any) -> tuple[Any, dict[str, Any]]:
+        """(Codebook, parameters) of a stored row; a row that does not decode is damaged."""
+        from kbgrasp.som.codebook import SCHEMA, Codebook
+
+        if schema != SCHEMA:
+            raise UserError(f"codebook {name!r} in {shown(self.path)} has schema {schema!r}; "
+                            f"this kbgrasp reads {SCHEMA!r}")
+        try:
+            params = json.loads(parameters)
+            if not isinstance(params, dict):
+                raise ValueError("its parameters are not a JSON object")
+            return Codebook.from_bytes(bytes(data), LAYOUT), params
+        except Exception as exc:  # noqa: BLE001 - numpy/zipfile raise many types for damaged bytes
+            raise dbfile.damaged(self.path, f"codebook {name!r} does not decode: {type(exc).__name__}: "
+                                            f"{str(exc)[:120]}; rebuild it with kbgrasp build") from None
+
+    @_sql("updating a codebook")
+    def update_codebook(self, name: str, apply: Callable[[Any], T], n_updates: int = 1,
+                        before_commit: Callable[[], None] | None = None) -> tuple[Any, T]:
         """Read-modify-write the latest codebook ``name`` in one ``BEGIN IMMEDIATE`` transaction.
 
         ``apply(codebook)`` changes the codebook in place (e.g. ``Codebook.update`` for each
@@ -399,60 +459,91 @@ class KnowledgeBase:
         each applies its change to the other's result, so no update is lost. The updated
         codebook is stored as the latest of ``name`` with ``updates`` counted in its
         parameters; intermediate updated versions are dropped, the built one (parameter
-        ``built``) is kept. Returns (the updated codebook, what ``apply`` returned).
+        ``built``) is kept. ``before_commit()`` runs inside the transaction, after every
+        write and just before COMMIT (replay writes its JSON there, so no update is stored
+        that the JSON does not report); if it raises, nothing is stored. Returns (the
+        updated codebook, what ``apply`` returned).
 
         Raises:
             UserError: there is no codebook ``name``.
         """
-        from kbgrasp.som.codebook import SCHEMA, Codebook
+        from kbgrasp.som.codebook import SCHEMA
 
         with self._transaction():
             row = self._conn.execute(
                 "SELECT id, schema, data, parameters FROM codebooks WHERE name = ? ORDER BY id DESC LIMIT 1",
                 (name,)).fetchone()
             if row is None:
-                raise UserError(f"{self.path} holds no codebook named {name!r}; run kbgrasp build first")
+                raise UserError(f"{shown(self.path)} holds no codebook named {name!r}; run kbgrasp build first")
             previous, schema, data, parameters = row
-            if schema != SCHEMA:
-                raise UserError(f"codebook {name!r} in {self.path} has schema {schema!r}; this kbgrasp reads {SCHEMA!r}")
-            codebook = Codebook.from_bytes(bytes(data), LAYOUT)
+            codebook, params = self._decode_codebook(name, schema, data, parameters)
+            was_built = bool(params.get("built", False))
             result = apply(codebook)
-            params = json.loads(parameters)
             params.update({"built": False, "updates": int(params.get("updates", 0)) + int(n_updates)})
             self._conn.execute(
                 "INSERT INTO codebooks (name, schema, data, parameters, created) VALUES (?, ?, ?, ?, ?)",
                 (name, SCHEMA, sqlite3.Binary(codebook.to_bytes()), _json(params), _now()))
-            if not json.loads(parameters).get("built", False):
+            if not was_built:
                 self._conn.execute("DELETE FROM codebooks WHERE id = ?", (previous,))
+            if before_commit is not None:
+                before_commit()
         return codebook, result
 
+    @_sql("reading a codebook")
     def load_built_codebook(self, name: str) -> tuple[Any, dict[str, Any]]:
         """The latest codebook ``name`` as ``kbgrasp build`` stored it (before any update).
 
         Raises:
             UserError: there is none.
         """
-        from kbgrasp.som.codebook import Codebook
+        for schema, data, parameters in self._conn.execute(
+                "SELECT schema, data, parameters FROM codebooks WHERE name = ? ORDER BY id DESC", (name,)).fetchall():
+            try:
+                built = json.loads(parameters).get("built", False)
+            except (TypeError, ValueError, AttributeError):
+                built = False
+            if built:
+                return self._decode_codebook(name, schema, data, parameters)
+        raise UserError(f"{shown(self.path)} holds no built codebook named {name!r}; run kbgrasp build first")
 
-        for data, parameters in self._conn.execute(
-                "SELECT data, parameters FROM codebooks WHERE name = ? ORDER BY id DESC", (name,)):
-            params = json.loads(parameters)
-            if params.get("built", False):
-                return Codebook.from_bytes(bytes(data), LAYOUT), params
-        raise UserError(f"{self.path} holds no built codebook named {name!r}; run kbgrasp build first")
-
+    @_sql("reading the codebooks")
     def codebook_names(self) -> list[str]:
         return [r[0] for r in self._conn.execute("SELECT DISTINCT name FROM codebooks ORDER BY name")]
 
     # -- internals --------------------------------------------------------------------------------
     def _transaction(self):
         if self.readonly:
-            raise UserError(f"{self.path} is open read-only")
+            raise UserError(f"{shown(self.path)} is open read-only")
         return _Transaction(self._conn)
 
 
+def check_seed(seed: Any) -> int:
+    """``seed`` as an int in [0, 2^63) (what SQLite's INTEGER holds).
+
+    Raises:
+        UserError: anything else.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise UserError(f"seed {seed!r} is not an integer")
+    seed = int(seed)
+    if not 0 <= seed < 2**63:
+        raise UserError(f"seed must be in [0, 2^63), got {seed}")
+    return seed
+
+
+def _seed_of(meta: Mapping[str, str], path: Path) -> int | None:
+    value = meta.get("seed")
+    if value is None:
+        return None
+    try:
+        return check_seed(int(value))
+    except (TypeError, ValueError, UserError):
+        raise dbfile.damaged(path, f"kb_meta holds seed {value!r}, not an integer in [0, 2^63)") from None
+
+
 class _Transaction:
-    """BEGIN IMMEDIATE ... COMMIT, rolled back on any exception (KeyboardInterrupt too)."""
+    """BEGIN IMMEDIATE ... COMMIT, rolled back on any exception (KeyboardInterrupt too),
+    and also when COMMIT itself fails (a full disk): the file is as it was before."""
 
     def __init__(self, conn: sqlite3.Connection) -> None:
         self.conn = conn
@@ -462,86 +553,177 @@ class _Transaction:
         return self.conn
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.conn.execute("COMMIT")
-        else:
-            self.conn.execute("ROLLBACK")
-
-
-def _create(path: Path) -> None:
-    """Build an empty knowledge base beside ``path`` and rename it into place, so a crash
-    never leaves a half-initialised file under the real name."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.creating")
-    try:
-        conn = sqlite3.connect(str(tmp), isolation_level=None)
+        if exc_type is not None:
+            dbfile.rollback(self.conn)
+            return
         try:
-            conn.executescript(_SCHEMA_SQL)
-            conn.executemany("INSERT INTO kb_meta (key, value) VALUES (?, ?)", [
-                ("application", APPLICATION), ("schema_version", str(SCHEMA_VERSION)),
-                ("created", _now()), ("created_by", f"kbgrasp {__version__}")])
-        finally:
-            conn.close()
-        os.replace(tmp, path)
-    except (sqlite3.Error, OSError) as exc:
-        tmp.unlink(missing_ok=True)
-        raise UserError(f"cannot create knowledge base {path}: {exc}") from None
+            self.conn.execute("COMMIT")
+        except BaseException:
+            dbfile.rollback(self.conn)
+            raise
 
 
-def _connect(path: Path, readonly: bool) -> sqlite3.Connection:
+def _initial_meta() -> list[tuple[str, str]]:
+    return [("application", APPLICATION), ("schema_version", str(SCHEMA_VERSION)),
+            ("created", _now()), ("created_by", f"kbgrasp {__version__}")]
+
+
+def validate(path: Path) -> None:
+    """Refuse ``path`` unless it is a whole, undamaged knowledge base of this schema,
+    reading it through a read-only connection only (nothing is written to it).
+
+    Raises:
+        KnowledgeBaseError: the first problem found (header, schema, then integrity).
+    """
+    dbfile.check_header(path)
+    conn = dbfile.connect(path, readonly=True)
     try:
-        if readonly:
-            uri = "file:" + _uri_path(path) + "?mode=ro"
-            conn = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=BUSY_TIMEOUT_MS / 1000)
-        else:
-            conn = sqlite3.connect(str(path), isolation_level=None, timeout=BUSY_TIMEOUT_MS / 1000)
-        conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
-        conn.execute("PRAGMA foreign_keys = ON")
-    except sqlite3.Error as exc:
-        raise UserError(f"cannot open knowledge base {path}: {exc}") from None
-    return conn
-
-
-def _uri_path(path: Path) -> str:
-    from urllib.parse import quote
-
-    return quote(str(path.absolute()))
+        problems = dbfile.schema_problems(conn, path, SCHEMA_SQL)
+        if not problems:
+            problems = dbfile.integrity_problems(conn, path)
+    finally:
+        conn.close()
+    if problems:
+        raise problems[0]
 
 
 def _pragmas(conn: sqlite3.Connection, path: Path) -> None:
-    """WAL (readers do not block the writer) and full syncs (a commit survives a crash)."""
+    """WAL (readers do not block the writer) and full syncs (a commit survives a crash);
+    set only on a file that passed :func:`validate`."""
     try:
         conn.execute("PRAGMA journal_mode = WAL")
         conn.execute("PRAGMA synchronous = FULL")
     except sqlite3.Error as exc:
+        raise dbfile.classify(exc, path, "switching it to WAL") from None
+
+
+# -- kbgrasp kb check -------------------------------------------------------------------------------
+
+
+@dataclass
+class CheckReport:
+    """What ``kbgrasp kb check`` found; ``problems`` empty means the file is sound."""
+
+    path: Path
+    size: int = 0
+    problems: list[str] = field(default_factory=list)
+    schema: str = "not checked"
+    integrity: str = "not checked"
+    consistency: str = "not checked"
+    seed: int | None = None
+    counts: dict[str, int] = field(default_factory=dict)
+    codebooks: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+# Cross-table facts a kbgrasp-written file always has; each query counts the rows that break one.
+CONSISTENCY = {
+    "slots whose attempt count differs from their attempt rows":
+        "SELECT COUNT(*) FROM slots s WHERE s.attempts != (SELECT COUNT(*) FROM attempts a "
+        "WHERE a.slot_key = s.slot_key)",
+    "slots whose success flag disagrees with their candidate":
+        "SELECT COUNT(*) FROM slots s WHERE s.success != (SELECT COUNT(*) FROM candidates c "
+        "WHERE c.slot_key = s.slot_key)",
+    "attempts of no slot": "SELECT COUNT(*) FROM attempts WHERE slot_key NOT IN (SELECT slot_key FROM slots)",
+    "candidates of no slot": "SELECT COUNT(*) FROM candidates WHERE slot_key NOT IN (SELECT slot_key FROM slots)",
+    "slots of another seed than kb_meta's":
+        "SELECT COUNT(*) FROM slots WHERE seed != (SELECT CAST(value AS INTEGER) FROM kb_meta WHERE key = 'seed')",
+}
+
+
+def inspect(path: str | Path) -> CheckReport:
+    """Check ``path`` as :meth:`KnowledgeBase.open` does, and more (``PRAGMA integrity_check``,
+    cross-table consistency, every slot key, every codebook decoded), reading only.
+
+    Raises:
+        KnowledgeBaseError: only when there is no file to check (missing, a directory).
+    """
+    path = Path(path)
+    check_database_path(path, must_exist=True)
+    report = CheckReport(path, size=os.path.getsize(path))
+    try:
+        dbfile.check_header(path)
+        conn = dbfile.connect(path, readonly=True)
+    except KnowledgeBaseError as exc:
+        report.problems.append(str(exc))
+        return report
+    try:
+        _inspect_open(conn, report)
+    except KnowledgeBaseError as exc:
+        report.problems.append(str(exc))
+    except sqlite3.Error as exc:
+        report.problems.append(str(dbfile.classify(exc, path, "checking it")))
+    finally:
         conn.close()
-        raise UserError(f"cannot write knowledge base {path}: {exc}") from None
+    return report
 
 
-def _check_header(path: Path) -> None:
-    """An SQLite file starts with its magic string; anything else is refused unread by SQLite."""
-    try:
-        with open(path, "rb") as f:
-            head = f.read(len(SQLITE_HEADER))
-    except OSError as exc:
-        raise UserError(f"cannot read {path}: {exc.strerror}") from None
-    if head != SQLITE_HEADER:
-        raise UserError(f"{path} is not a kbgrasp knowledge base (not an SQLite file)")
+def _inspect_open(conn: sqlite3.Connection, report: CheckReport) -> None:
+    path = report.path
+    schema = dbfile.schema_problems(conn, path, SCHEMA_SQL)
+    report.problems += [str(p) for p in schema]
+    if schema:
+        report.schema = "not a kbgrasp knowledge base of schema version " + str(SCHEMA_VERSION)
+        return
+    report.schema = f"kbgrasp schema version {SCHEMA_VERSION}: every table, column, view and index as expected"
+    integrity = dbfile.integrity_problems(conn, path, full=True)
+    report.problems += [str(p) for p in integrity]
+    report.integrity = "ok (PRAGMA integrity_check)" if not integrity else "FAILED"
+    if integrity:
+        return
+    meta = dict(conn.execute("SELECT key, value FROM kb_meta").fetchall())
+    report.seed = _seed_of(meta, path)
+    report.counts = {t: int(conn.execute(f"SELECT COUNT(*) FROM {t}").fetchone()[0])
+                     for t in ("slots", "attempts", "candidates", "codebooks")}
+    broken = [f"{n} {what}" for what, sql in CONSISTENCY.items()
+              if (what != "slots of another seed than kb_meta's" or report.seed is not None)
+              and (n := int(conn.execute(sql).fetchone()[0]))]
+    broken += _bad_keys(conn)
+    report.problems += [f"{shown(path)}: {b}" for b in broken]
+    report.consistency = "ok (attempts, candidates and slot keys agree)" if not broken else "FAILED"
+    report.codebooks = _codebook_summaries(conn, path, report.problems)
 
 
-def _check_meta(conn: sqlite3.Connection, path: Path) -> None:
-    try:
-        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        if "kb_meta" not in tables:
-            raise UserError(f"{path} is not a kbgrasp knowledge base (an SQLite file without kb_meta)")
-        meta = dict(conn.execute("SELECT key, value FROM kb_meta").fetchall())
-    except sqlite3.DatabaseError as exc:
-        raise UserError(f"{path} is not a kbgrasp knowledge base ({exc})") from None
-    if meta.get("application") != APPLICATION:
-        raise UserError(f"{path} is not a kbgrasp knowledge base (application {meta.get('application')!r})")
-    version = meta.get("schema_version")
-    if version != str(SCHEMA_VERSION):
-        raise UserError(f"{path} has knowledge base schema version {version}; "
-                        f"this kbgrasp reads version {SCHEMA_VERSION}")
+def _bad_keys(conn: sqlite3.Connection) -> list[str]:
+    """Slots whose key is not the one their own knife, yaw and task give (a resume would miss them)."""
+    from kbgrasp.knowledge.keys import slot_key
+    from kbgrasp.tasks import Task
+
+    bad = []
+    for key, length, width, thickness, yaw, task in conn.execute(
+            "SELECT slot_key, length_cm, width_cm, thickness_cm, yaw_deg, task FROM slots"):
+        try:
+            expected = slot_key((length, width, thickness), yaw, Task(task).value)
+        except (TypeError, ValueError) as exc:
+            bad.append(f"slot {key!r} holds no valid knife, yaw and task ({exc})")
+            continue
+        if expected != key:
+            bad.append(f"slot {key!r} should be keyed {expected!r}")
+    return bad[:5] + ([f"... and {len(bad) - 5} more slots with a wrong key"] if len(bad) > 5 else [])
+
+
+def _codebook_summaries(conn: sqlite3.Connection, path: Path, problems: list[str]) -> list[dict[str, Any]]:
+    """Per codebook name: its built row and latest row, decoded (a row that does not decode is a problem)."""
+    kb = KnowledgeBase(conn, path, readonly=True)
+    out = []
+    for name in kb.codebook_names():
+        rows = conn.execute("SELECT id, schema, data, parameters, created FROM codebooks WHERE name = ? "
+                            "ORDER BY id", (name,)).fetchall()
+        summary: dict[str, Any] = {"name": name, "rows": len(rows)}
+        for rid, schema, data, parameters, created in rows:
+            try:
+                codebook, params = kb._decode_codebook(name, schema, data, parameters)
+            except UserError as exc:
+                problems.append(str(exc))
+                continue
+            which = "built" if params.get("built") else "latest"
+            summary[which] = {"id": rid, "codes": int(codebook.n_codes), "updates": int(params.get("updates", 0)),
+                              "candidates": int(codebook.X.shape[0]), "created": created}
+        out.append(summary)
+    return out
 
 
 # -- export ----------------------------------------------------------------------------------------
@@ -565,20 +747,15 @@ def export_format(path: str | Path) -> str:
 def export(kb: KnowledgeBase, path: str | Path) -> int:
     """Write the candidates to ``path`` (.npz or .csv, by extension); returns the row count.
 
-    The file is written next to ``path`` and renamed into place, so a reader never sees a
-    half-written export.
+    Written whole or not at all (:func:`kbgrasp.files.write_atomic`: a temporary file of
+    an unguessable name beside ``path``, then renamed into place), so a reader never sees
+    a half-written export and a planted ``<out>.tmp`` symlink is never followed.
     """
     path = Path(path)
     fmt = export_format(path)
     table = kb.candidates()
     data = npz_bytes(table) if fmt == ".npz" else csv_text(table).encode()
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_bytes(data)
-        tmp.replace(path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise UserError(f"cannot write {path}: {exc.strerror}") from None
+    write_atomic(path, data, "--out")
     return len(table)
 
 

@@ -1,0 +1,30 @@
+"""Slot keys: the identity of a (knife, yaw, task) slot in the knowledge base.
+
+The key is also what seeds a slot's grasps (:func:`kbgrasp.knowledge.collection.slot_rng`),
+so it must not change for any slot a user already has. It imports nothing heavy:
+``kbgrasp kb check`` recomputes every stored key without loading the simulator.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from kbgrasp.knife.dims import canonical_yaw
+
+
+def dims_key(cm: float) -> str:
+    """A dimension [cm] in the slot key: rounded to 0.001 cm (0.01 mm), trailing zeros
+    dropped (29.6 -> ``29.6``, 2 -> ``2``, 29.61234 -> ``29.612``). For the dims a knife
+    can have (< 100 cm) this is what ``%g`` wrote for any value with <= 3 decimals, and
+    unlike ``%g`` it never merges two dims that differ by 0.01 mm or more."""
+    units = round(float(cm) * 1000)
+    whole, fraction = divmod(units, 1000)
+    return f"{whole}.{fraction:03d}".rstrip("0").rstrip(".")
+
+
+def slot_key(dims_cm: Sequence[float], yaw_deg: float, task: str) -> str:
+    """``29.6,8.4,2.8|30|delivery``: dims keyed to 0.01 mm (:func:`dims_key`); the yaw taken
+    to [0, 360) first (``-0`` and ``720`` are the slot of ``0``) and written with ``%g`` as it
+    always was, so the key of every ordinary slot, and with it its grasps, is what it was."""
+    dims = ",".join(dims_key(value) for value in dims_cm)
+    return f"{dims}|{canonical_yaw(yaw_deg):g}|{task}"
