@@ -263,7 +263,7 @@ def test_demo_report_from_a_tiny_replay_and_evaluation(tiny_kb, tiny_evaluation,
     from kbgrasp.recording import video
 
     render = video.render_trial
-    monkeypatch.setattr(video, "render_trial", lambda scene, log, path: render(scene, log, path, fps=2))  # fast
+    monkeypatch.setattr(video, "render_trial", lambda scene, log, path, fps=25: render(scene, log, path, fps=2))  # fast
     media = demo.make_media(rows, out)
     assert [m["row"]["task"] for m in media["shown"]][:1] == ["tool-use"] or not any(r["success"] for r in rows)
     assert all(m["same_outcome"] for m in media["shown"])  # a replay row re-executes to the same outcome

@@ -16,15 +16,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "demo",
         help="collect -> build -> replay the novel knives -> evaluate -> results/report.md",
         description=(
-            "The main job. (1) kbgrasp collect: the paper's 432 candidates into DIR/kb.sqlite (what the "
-            "file already holds is kept, so a rerun resumes); (2) kbgrasp build: the codebook, rebuilt "
-            "from the candidates each time, so replay starts from the codebook as built; (3) kbgrasp "
-            "replay: the 216 Table IV trials (3 novel knives x 36 yaws x 2 tasks) with codebook updates, "
-            "recorded to DIR/replay.rrd and DIR/replay.json; (4) kbgrasp evaluate: baselines, "
-            "generalization, robustness and the learning curve into DIR/evaluation/; (5) DIR/report.md "
-            "with the tables, PNG plots, video stills, MP4s of two trials and a Rerun viewer screenshot "
-            "(skipped with a note when the viewer cannot start, e.g. without Vulkan). About 8 minutes "
-            "on 2 cores from an empty DIR. Headless."
+            "The main job. (1) collect: grasp candidates of the six Table III knives into DIR/kb.sqlite "
+            "(what the file already holds is kept, so a rerun resumes); (2) build: the codebook, rebuilt "
+            "from the candidates each time; (3) replay: the Table IV knives with codebook updates, recorded "
+            "to DIR/replay.rrd and DIR/replay.json; (4) evaluate: baselines, generalization, robustness and "
+            "the learning curve into DIR/evaluation/; (5) DIR/report.md with the tables, PNG plots, video "
+            "stills, MP4s and a Rerun viewer screenshot (a note instead when the viewer cannot start, e.g. "
+            "without Vulkan). The default is the quick size (144 slots, 36 replay trials, 248 evaluation "
+            "trials: about 3e7 bare-arm-step equivalents, 3 minutes on a fast 2-core machine, 13 on a slow "
+            "one); --full runs the paper's sizes (432 slots, 216 trials, 3 184 evaluation trials, about "
+            "2e8). It prints its cost and peak memory at the end (README, 'What the demo runs'). Headless."
         ),
     )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",

@@ -98,7 +98,14 @@ def run_demo(out: Path, seed: int = 0, workers: int = 1, size: DemoSize = DEMO_Q
     n_slots = len(TRAINING_KNIVES) * len(size.collect_yaws) * len(Task)
     t = _step(say, f"collect: {n_slots} candidates ({size.name} size; finished slots are kept)")
     slots = build_slots([PRESETS[k] for k in TRAINING_KNIVES], size.collect_yaws, list(Task))
-    summary = collect(db, slots, seed, workers=workers)
+    from tqdm import tqdm
+
+    with tqdm(total=len(slots), desc="collect", unit="slot", disable=None, dynamic_ncols=True) as bar:
+        def progress(done: int, _total: int, _run: dict[str, int]) -> None:
+            bar.n = done
+            bar.refresh()
+
+        summary = collect(db, slots, seed, workers=workers, progress=progress)
     steps["collect"] = time.perf_counter() - t
     if summary["run"]["interrupted"]:
         return None
@@ -130,7 +137,7 @@ def run_demo(out: Path, seed: int = 0, workers: int = 1, size: DemoSize = DEMO_Q
     steps["evaluate"] = time.perf_counter() - t
 
     t = _step(say, "report: plots, stills, videos, Rerun screenshot")
-    media = make_media(replayed["trials"], out)
+    media = make_media(replayed["trials"], out, size.video_fps)
     steps["media"] = time.perf_counter() - t
     steps["total"] = time.perf_counter() - started
 
@@ -174,7 +181,7 @@ def stage_ends(stages: list[str]) -> list[int]:
     return [i for i in range(len(stages)) if i + 1 == len(stages) or stages[i + 1] != stages[i]]
 
 
-def make_media(rows: list[dict[str, Any]], out: Path) -> dict[str, Any]:
+def make_media(rows: list[dict[str, Any]], out: Path, fps: int = 25) -> dict[str, Any]:
     """Stills (PNG strips), MP4s and a Rerun viewer screenshot of the showcase trials, into
     ``out/img`` and ``out/video``; what was made, for the report."""
     from kbgrasp.evaluation.report import still_strip
@@ -194,7 +201,7 @@ def make_media(rows: list[dict[str, Any]], out: Path) -> dict[str, Any]:
         labels = [f"{trial.log.stage[i]} end, t = {trial.log.time[i]:.2f} s" for i in ends]
         strip = still_strip(frames, labels, img / f"stills_{tid}.png",
                             f"{tid}: {'success' if trial.result.success else trial.result.reason}")
-        mp4 = render_trial(scene, trial.log, video / f"{tid}.mp4")
+        mp4 = render_trial(scene, trial.log, video / f"{tid}.mp4", fps=fps)
         shown.append({"row": row, "trial_id": tid, "stills": strip, "mp4": mp4,
                       "same_outcome": trial.result.success == row["success"]
                       and (row["success"] or trial.result.reason == row["failure_reason"]),

@@ -73,7 +73,8 @@ class DemoSize:
     collect_yaws: tuple[float, ...]  # the six Table III knives x these x both tasks
     replay_yaws: tuple[float, ...]  # the three Table IV knives x these x both tasks, with updates
     evaluation: Sizes
+    video_fps: int = 25  # the report's MP4s (software rendering: a third of the quick demo's time at 25)
 
 
 DEMO_FULL = DemoSize("full", TRAINING_YAWS_DEG, TRAINING_YAWS_DEG, FULL)
-DEMO_QUICK = DemoSize("quick", TRAINING_YAWS_DEG[::3], TRAINING_YAWS_DEG[::6], QUICK)
+DEMO_QUICK = DemoSize("quick", TRAINING_YAWS_DEG[::3], TRAINING_YAWS_DEG[::6], QUICK, video_fps=10)
