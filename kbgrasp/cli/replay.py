@@ -4,7 +4,6 @@ The session itself is :func:`kbgrasp.planner.session.replay_knowledge_base`."""
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
@@ -32,8 +31,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "execute its grasp in MuJoCo with the same execution and task tests as collection, and "
             "update the codebook in the knowledge base after each success (Section V-B) unless "
             "--no-update. Updates are applied after rounds of 8 trials, so results do not depend on "
-            "--workers; several replay processes may update one knowledge base at once. Defaults: the "
-            "Table IV knives novel-1..3, the 36 training yaws, both tasks. Headless."
+            "--workers; several replay processes may update one knowledge base at once. --json is "
+            "rewritten after every round, before the round's update is stored, so after a failure or a "
+            "stop it holds the rounds the knowledge base learned (marked \"partial\"). Ctrl-C or SIGTERM "
+            "stops at the next trial (exit status 130 / 143). Defaults: the Table IV knives novel-1..3, "
+            "the 36 training yaws, both tasks. Headless."
         ),
     )
     add_db(parser)
@@ -75,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         result = replay_knowledge_base(args.db, args.codebook, queries, not args.no_update, args.workers,
-                                       args.rrd, args.video, on_start, on_row)
+                                       args.rrd, args.video, on_start, on_row, json_path=args.json)
     finally:
         bar.close()
     summary = result["summary"]
@@ -84,6 +86,4 @@ def run(args: argparse.Namespace) -> int:
     if result["growth_stops"]:
         print(f"note: during the updates the growing dynamics stopped early {result['growth_stops']} time(s) "
               "(a cycle or the step cap; docs/paper-notes.md)")
-    if args.json:
-        args.json.write_text(json.dumps({"trials": result["trials"], "summary": summary}, indent=2))
     return 0

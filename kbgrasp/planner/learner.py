@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from kbgrasp.knowledge.store import KnowledgeBase
@@ -17,8 +19,11 @@ class KnowledgeBaseLearner:
         self.kb, self.name = kb, name
         self.updates = 0
 
-    def __call__(self, _codebook: Codebook, candidates: list[np.ndarray]) -> Codebook:
+    def __call__(self, _codebook: Codebook, candidates: list[np.ndarray],
+                 before_commit: Callable[[], None] | None = None) -> Codebook:
+        """Apply ``candidates`` to the stored codebook; ``before_commit`` runs inside the
+        transaction just before COMMIT (:meth:`KnowledgeBase.update_codebook`)."""
         updated, _ = self.kb.update_codebook(self.name, lambda cb: learn_in_memory(cb, candidates),
-                                             len(candidates))
+                                             len(candidates), before_commit)
         self.updates += len(candidates)
         return updated

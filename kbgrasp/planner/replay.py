@@ -9,7 +9,9 @@ becomes a candidate psi (with G as measured) that updates the codebook (Section 
 
 Trials run in rounds of :data:`ROUND_SIZE`: the codebook is frozen within a round and
 updated after it in trial order, so the results do not depend on how many worker
-processes execute a round.
+processes execute a round. A round is also the unit of what is kept: a stop request
+(:mod:`kbgrasp.interrupt`) ends the run at the next trial boundary, and a round cut short
+is neither reported nor learned.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from functools import cached_property
 
 import numpy as np
 
+from kbgrasp import interrupt
 from kbgrasp.knowledge.collection import Slot, candidate_psi
 from kbgrasp.sim.execution import TrialLog, TrialResult
 from kbgrasp.sim.trial import run_trial
@@ -89,7 +92,8 @@ def learn_in_memory(codebook: Codebook, candidates: list[np.ndarray]) -> Codeboo
 
 def replay(codebook: Codebook, queries: Sequence[Query], learn: Learner | None = learn_in_memory,
            executor: Executor | None = None, physics: Physics = DEFAULT_PHYSICS,
-           record: bool = False, perceive: Callable[[Query], Query] | None = None) -> Iterator[ReplayTrial]:
+           record: bool = False, perceive: Callable[[Query], Query] | None = None,
+           on_round: Callable[[list[ReplayTrial]], None] | None = None) -> Iterator[ReplayTrial]:
     """Grasp every query with the codebook's selection, yielding trials in query order.
 
     Args:
@@ -99,6 +103,12 @@ def replay(codebook: Codebook, queries: Sequence[Query], learn: Learner | None =
             them here, one by one.
         perceive: what the planner believes (e.g. noisy dims or yaw); the robot still acts
             on the true knife. Default: the truth.
+        on_round: called with each finished round's trials, after they are yielded and
+            before ``learn`` (a replay session writes its results there).
+
+    Raises:
+        Interrupted: a stop was requested; raised at the next trial boundary, before the
+            round under way is yielded or learned.
     """
     for start in range(0, len(queries), ROUND_SIZE):
         batch = queries[start:start + ROUND_SIZE]
@@ -106,16 +116,33 @@ def replay(codebook: Codebook, queries: Sequence[Query], learn: Learner | None =
         jobs = [(q, codebook.grasps[c].copy(), c, physics, record) for q, c in zip(batch, codes)]
         trials = _run(jobs, executor)
         yield from trials
+        if on_round is not None:
+            on_round(trials)
         successes = [t.psi for t in trials if t.psi is not None]
         if learn is not None and successes:
             codebook = learn(codebook, successes)
 
 
 def _run(jobs: Iterable[tuple], executor: Executor | None) -> list[ReplayTrial]:
+    """One round's trials, in order; a stop request raises between two trials (with an
+    executor, queued trials are cancelled and running ones finish)."""
     jobs = list(jobs)
+    trials = []
     if executor is None:
-        return [execute_grasp(*job) for job in jobs]
-    return list(executor.map(_execute_job, jobs))
+        for job in jobs:
+            interrupt.check()
+            trials.append(execute_grasp(*job))
+        return trials
+    results = executor.map(_execute_job, jobs)
+    try:
+        for trial in results:
+            trials.append(trial)
+            interrupt.check()
+    finally:
+        close = getattr(results, "close", None)
+        if close is not None:
+            close()  # Executor.map's generator cancels the trials not started yet
+    return trials
 
 
 def _execute_job(job: tuple) -> ReplayTrial:
