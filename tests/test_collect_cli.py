@@ -231,7 +231,7 @@ def test_default_database_path_is_created(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     rc = _run(["collect", "--knife", "train-6", "--yaws", "0", "--tasks", "delivery", "--max-attempts", "1",
                "--workers", "1", "--quiet"])
-    assert rc in (0, 1) and (tmp_path / "results" / "kb.sqlite").is_file()
+    assert rc == 0 and (tmp_path / "results" / "kb.sqlite").is_file()  # this slot's first attempt holds
 
 
 def test_rrd_records_every_attempt(tmp_path, capsys):
@@ -240,7 +240,7 @@ def test_rrd_records_every_attempt(tmp_path, capsys):
     rrd = tmp_path / "t.rrd"
     args = ["collect", "--knife", "train-1", "--yaws", "0", "--tasks", "tool-use", "--max-attempts", "3",
             "--workers", "1", "--quiet", "--db", str(tmp_path / "kb.sqlite"), "--rrd", str(rrd)]
-    assert _run(args) in (0, 1)
+    assert _run(args) == 0  # seeded: the slot finds its grasp within 3 attempts
     with KnowledgeBase.open(tmp_path / "kb.sqlite", readonly=True) as kb:
         n = kb.finished_slots()["29.6,8.4,2.8|0|tool-use"].attempts
     assert recorded_trials(rrd) == [f"train-1_yaw0_tool-use_a{k}" for k in range(n)]
@@ -307,34 +307,25 @@ def test_database_of_another_schema_version(existing, capsys):
     assert _digest(existing) == digest and not (existing.parent / "x.npz").exists()
 
 
-def test_database_directory_missing_or_unwritable(tmp_path, capsys, monkeypatch):
+def test_database_directory_missing_or_not_a_directory(tmp_path, capsys):
+    """(A read-only or full directory is set up for real, in a mount namespace, in
+    tests/test_reliability.py.)"""
     missing = tmp_path / "missing" / "kb.sqlite"
     assert _run(["collect", *SUBSET, "--db", str(missing)]) == 2
     assert "database directory" in capsys.readouterr().err and not missing.parent.exists()
     (tmp_path / "afile").write_text("")
     assert _run(["collect", *SUBSET, "--db", str(tmp_path / "afile" / "kb.sqlite")]) == 2
     assert "is not a directory" in capsys.readouterr().err
-    locked = tmp_path / "locked"
-    locked.mkdir()
-    locked.chmod(0o555)
-    if os.access(locked, os.W_OK):  # root ignores the mode bits; pretend the check sees them
-        real = os.access
-        monkeypatch.setattr(os, "access", lambda p, m, *a, **k: False if Path(p) == locked else real(p, m, *a, **k))
-    try:
-        assert _run(["collect", *SUBSET, "--db", str(locked / "kb.sqlite")]) == 2
-        assert "is not writable" in capsys.readouterr().err
-        assert list(locked.iterdir()) == []
-    finally:
-        locked.chmod(0o755)
 
 
-@pytest.mark.parametrize("content", [b"this is not sqlite\n" * 100, b"SQLite format 3\x00" + b"\x13" * 5000])
-def test_corrupt_database_no_traceback(tmp_path, content):
+@pytest.mark.parametrize("content, words", [(b"this is not sqlite\n" * 100, "not a kbgrasp knowledge base"),
+                                            (b"SQLite format 3\x00" + b"\x13" * 5000, "is a damaged knowledge base")])
+def test_corrupt_database_no_traceback(tmp_path, content, words):
     db = tmp_path / "kb.sqlite"
     db.write_bytes(content)
     proc = _spawn(["collect", *SUBSET, "--db", str(db)])
     _out, err = proc.communicate(timeout=60)
     assert proc.returncode == 2 and "Traceback" not in err
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and "not a kbgrasp knowledge base" in lines[0], err
+    assert len(lines) == 1 and words in lines[0], err
     assert db.read_bytes() == content and sorted(p.name for p in tmp_path.iterdir()) == ["kb.sqlite"]

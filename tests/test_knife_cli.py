@@ -46,8 +46,8 @@ def test_default_knife_is_a_preset(capsys):
         (["--knife", "train-9"], "neither a preset"),
         (["--out", "{tmp}/knife.ply"], "must be .stl or .obj"),
         (["--out", "{tmp}/knife"], "no extension"),
-        (["--out", "{tmp}/missing/knife.stl"], "cannot write"),
-        (["--out", "{tmp}/a_file/knife.obj"], "cannot write"),
+        (["--out", "{tmp}/missing/knife.stl"], "does not exist"),  # refused before the knife is built
+        (["--out", "{tmp}/a_file/knife.obj"], "is not a directory"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(tmp_path, args, words):

@@ -5,7 +5,6 @@ itself is :func:`kbgrasp.knowledge.collect.collect`."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from typing import Any
 
@@ -16,14 +15,14 @@ from kbgrasp.cli.options import (
     add_knife,
     add_rrd,
     add_seed,
+    add_max_attempts,
     add_tasks,
     add_workers,
     add_yaws,
-    integer,
     knives_or_default,
 )
 from kbgrasp.errors import UserError
-from kbgrasp.files import check_output
+from kbgrasp.files import check_output, write_json
 from kbgrasp.knife.dims import TRAINING_KNIVES, TRAINING_YAWS_DEG
 from kbgrasp.knowledge import DEFAULT_MAX_ATTEMPTS
 
@@ -38,8 +37,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "and every attempt in an SQLite knowledge base. With no options: the paper's 432 "
             "(train-1..train-6 x yaws 0,10,...,350 x delivery, tool-use). Re-running resumes: "
             "finished slots are skipped (a slot that used up its attempts is retried only with a "
-            "higher --max-attempts). Ctrl-C keeps every finished slot. Exit status 1 if a slot "
-            "found no grasp. docs/collection.md describes the sampler and the database."
+            "higher --max-attempts). Ctrl-C or SIGTERM stops at the next trial and keeps every finished "
+            "slot (exit status 130 / 143). Exit status 1 if a slot found no grasp, 2 for bad input or an "
+            "unusable file. docs/collection.md describes the sampler and the database."
         ),
     )
     add_knife(parser, default=",".join(TRAINING_KNIVES))
@@ -47,9 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_tasks(parser)
     add_seed(parser)
     add_workers(parser)
-    parser.add_argument("--max-attempts", type=integer("max attempts", 1), default=DEFAULT_MAX_ATTEMPTS,
-                        metavar="N", help=f"attempts per slot before it counts as failed (default: "
-                                          f"{DEFAULT_MAX_ATTEMPTS})")
+    add_max_attempts(parser, DEFAULT_MAX_ATTEMPTS)
     add_db(parser)
     parser.set_defaults(db=None)  # None: the default path, whose directory is created
     add_rrd(parser)
@@ -92,7 +90,13 @@ def resolve_db(db):
     from kbgrasp.knowledge.store import check_database_path
 
     if db is None:
-        DEFAULT_DB.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            DEFAULT_DB.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            from kbgrasp.errors import describe_os_error
+
+            raise UserError(f"cannot make the default database directory: {describe_os_error(exc)}") from None
+        check_database_path(DEFAULT_DB, must_exist=False)
         return DEFAULT_DB
     check_database_path(db, must_exist=False)
     return db
@@ -129,7 +133,8 @@ def run(args: argparse.Namespace) -> int:
     print(format_summary(summary))
     if args.json is not None:
         try:
-            args.json.write_text(json.dumps(summary, indent=2) + "\n")
-        except OSError as exc:
-            raise UserError(f"cannot write {args.json}: {exc.strerror}") from None
+            write_json(args.json, summary, "--json")
+        except UserError as exc:
+            raise UserError(f"{exc}; the {run_info['slots_run']} slots of this run are saved in {db}, and "
+                            "running the same command again writes the summary") from None
     return 0 if summary["slots"]["exhausted"] == 0 else 1

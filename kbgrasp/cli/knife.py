@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from kbgrasp.cli.options import add_knife, knives_or_default
-from kbgrasp.errors import UserError
+from kbgrasp.files import check_output, write_atomic
 from kbgrasp.knife.dims import knife_label
 
 DEFAULT_KNIFE = "train-1"
@@ -37,7 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     out: Path | None = args.out
     if out is not None:
-        _mesh_format(out)  # reject a bad extension before building anything
+        _mesh_format(out)  # reject a bad extension or an unwritable path before building anything
+        check_output(out, "--out")
     from kbgrasp.knife.geometry import build_knife
 
     geom = build_knife(knives_or_default(args.knife, (DEFAULT_KNIFE,))[0])
@@ -69,10 +70,7 @@ def write_mesh(geom, path: Path) -> None:
         UserError: the file cannot be written.
     """
     data = geom.mesh.export(file_type=_mesh_format(path))
-    try:
-        path.write_bytes(data.encode() if isinstance(data, str) else data)
-    except OSError as exc:
-        raise UserError(f"cannot write {path}: {exc.strerror}") from None
+    write_atomic(path, data.encode() if isinstance(data, str) else data, "--out")
 
 
 def _mesh_format(path: Path) -> str:

@@ -2,6 +2,10 @@
 
 ``--knife NAME|L,W,T`` (repeatable), ``--yaws DEG,DEG,...``, ``--tasks delivery,tool-use``,
 ``--db``, ``--rrd``, ``--json``, ``--workers``, ``--seed``.
+
+Every number is checked here, before a command opens or creates anything: a seed a
+knowledge base can store, a bounded number of attempts, and a worker count this machine
+can hold (:func:`check_workers`, called by the command line once the options are parsed).
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ import math
 import os
 from pathlib import Path
 
-from kbgrasp.knife.dims import PRESETS, KnifeDims, parse_knife
+from kbgrasp.knife.dims import PRESETS, KnifeDims, canonical_yaw, parse_knife
 from kbgrasp.tasks import Task, parse_tasks
 
 
@@ -28,8 +32,19 @@ def _argtype(parse):
     return convert
 
 
+# The seed is stored in the knowledge base as an SQLite INTEGER (64-bit signed).
+SEED_MAX = 2**63 - 1
+# A slot that has not found a grasp in this many attempts will not find one: the cap
+# keeps a typo (--max-attempts 1000000) from running for days.
+MAX_ATTEMPTS_LIMIT = 1000
+# Each worker holds a simulator (~250 MB); more than a few per core only thrashes.
+WORKERS_PER_CORE = 4
+WORKERS_LIMIT = 1024  # even with --allow-many-workers
+
+
 def parse_yaws(text: str) -> list[float]:
-    """``"0,10,355.5"`` -> [0.0, 10.0, 355.5] [deg]; any finite angle is accepted."""
+    """``"0,10,355.5"`` -> [0.0, 10.0, 355.5] [deg]; any finite angle is accepted and
+    canonicalised to [0, 360) (``-0,720`` -> [0.0, 0.0]: one pose, one slot)."""
     values = []
     for part in (p.strip() for p in text.split(",")):
         if not part:
@@ -40,14 +55,14 @@ def parse_yaws(text: str) -> list[float]:
             raise ValueError(f"yaw {part!r} is not a number of degrees") from None
         if not math.isfinite(value):
             raise ValueError(f"yaw {part!r} must be a finite number of degrees")
-        values.append(value)
+        values.append(canonical_yaw(value))
     if not values:
         raise ValueError("no yaw given")
     return values
 
 
-def integer(name: str, minimum: int):
-    """An argparse type for an integer option ``name`` that must be >= ``minimum``."""
+def integer(name: str, minimum: int, maximum: int | None = None):
+    """An argparse type for an integer option ``name`` in [``minimum``, ``maximum``]."""
 
     def parse(text: str) -> int:
         try:
@@ -56,6 +71,8 @@ def integer(name: str, minimum: int):
             raise ValueError(f"{name} {text!r} is not an integer") from None
         if value < minimum:
             raise ValueError(f"{name} must be >= {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            raise ValueError(f"{name} must be <= {maximum}, got {value}")
         return value
 
     parse.__name__ = name.replace(" ", "_")
@@ -102,17 +119,46 @@ def add_tasks(parser: argparse.ArgumentParser) -> None:
 
 
 def add_seed(parser: argparse.ArgumentParser, default: int = 0) -> None:
-    parser.add_argument("--seed", type=int, default=default, help=f"random seed (default: {default})")
+    parser.add_argument("--seed", type=integer("seed", 0, SEED_MAX), default=default, metavar="N",
+                        help=f"random seed, 0 to 2^63-1 (default: {default})")
+
+
+def add_max_attempts(parser: argparse.ArgumentParser, default: int) -> None:
+    parser.add_argument("--max-attempts", type=integer("max attempts", 1, MAX_ATTEMPTS_LIMIT), default=default,
+                        metavar="N", help=f"attempts per slot before it counts as failed, at most "
+                                          f"{MAX_ATTEMPTS_LIMIT} (default: {default})")
+
+
+def cores() -> int:
+    return os.cpu_count() or 1
 
 
 def add_workers(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers",
-        type=integer("workers", 1),
-        default=os.cpu_count() or 1,
+        type=integer("workers", 1, WORKERS_LIMIT),
+        default=cores(),
         metavar="N",
-        help="worker processes (default: the number of cores)",
+        help=f"worker processes (default: the number of cores; at most {WORKERS_PER_CORE} per core "
+             "without --allow-many-workers)",
     )
+    parser.add_argument("--allow-many-workers", action="store_true",
+                        help=f"allow more than {WORKERS_PER_CORE} workers per core")
+
+
+def check_workers(args: argparse.Namespace) -> None:
+    """Refuse more local workers than the cores can run (each holds a simulator) unless
+    ``--allow-many-workers``; a no-op for a command without ``--workers``.
+
+    Raises:
+        ValueError: too many workers.
+    """
+    workers = getattr(args, "workers", None)
+    limit = WORKERS_PER_CORE * cores()
+    if workers is not None and workers > limit and not getattr(args, "allow_many_workers", False):
+        raise ValueError(f"--workers {workers} is more than {WORKERS_PER_CORE} per core on this machine "
+                         f"({cores()} cores, so at most {limit}); each worker holds a simulator of ~250 MB. "
+                         "Use --allow-many-workers if you mean it")
 
 
 DEFAULT_DB = Path("results/kb.sqlite")

@@ -7,10 +7,10 @@ comparison on a user's CSV (columns x, y, label) instead of the seeded generator
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from kbgrasp.cli.options import add_seed
+from kbgrasp.files import check_output, write_json
 
 DEFAULT_OUT = Path("results/reproduce")
 
@@ -39,12 +39,13 @@ def run(args: argparse.Namespace) -> int:
     from kbgrasp.som.study.figures import draw
     from kbgrasp.som.study.study import StudyParams, read_csv, run_study
 
+    check_output(args.out, "--out", directory=True)  # before the study, not after it
     X, labels = read_csv(args.data) if args.data else study_2d(args.seed)
     study = run_study(X, labels, StudyParams(), seed=args.seed)
     study["data"] = str(args.data) if args.data else f"study_2d(seed={args.seed})"
     args.out.mkdir(parents=True, exist_ok=True)
     figures = draw(study, X, labels, args.out)
-    (args.out / "metrics.json").write_text(json.dumps(study, indent=2) + "\n")
+    write_json(args.out / "metrics.json", study, "--out")
     print(_summary(study))
     print("wrote " + ", ".join(str(p) for p in [*figures, args.out / "metrics.json"]))
     return 0

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 
 from kbgrasp.cli.options import add_json, add_knife, add_tasks, add_yaws, knives_or_default
+from kbgrasp.files import check_output, write_json
 from kbgrasp.knife.dims import knife_label
 
 DEFAULT_KNIVES = ("train-1", "train-3", "train-6")
@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.noslip is not None and args.noslip < 0:
         raise ValueError(f"--noslip must be >= 0, got {args.noslip}")
+    check_output(args.json, "--json")  # before the grasps, not after them
     physics = DEFAULT_PHYSICS if args.noslip is None else Physics(
         noslip_iterations=args.noslip, noslip_wrap=args.noslip, noslip_unheld=args.noslip)
     knives = knives_or_default(args.knife, DEFAULT_KNIVES)
@@ -72,5 +73,5 @@ def run(args: argparse.Namespace) -> int:
     noslip = "per stage" if args.noslip is None else args.noslip
     print(f"{passed}/{len(rows)} smoke grasps held the knife (NoSlip iterations: {noslip})")
     if args.json:
-        args.json.write_text(json.dumps({"trials": rows, "summary": {"trials": len(rows), "passed": passed}}, indent=2))
+        write_json(args.json, {"trials": rows, "summary": {"trials": len(rows), "passed": passed}}, "--json")
     return 0 if passed == len(rows) else 1

@@ -83,12 +83,15 @@ def read_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """A user's 2-D data: a CSV with columns x, y, label (any label text)."""
     if not path.is_file():
         raise ValueError(f"data file {str(path)!r} does not exist")
-    with path.open(newline="") as f:
-        reader = csv.DictReader(f)
-        missing = {"x", "y", "label"} - set(reader.fieldnames or [])
-        if missing:
-            raise ValueError(f"{path}: missing column(s) {', '.join(sorted(missing))} (need x, y, label)")
-        rows = list(reader)
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            missing = {"x", "y", "label"} - set(reader.fieldnames or [])
+            if missing:
+                raise ValueError(f"{path}: missing column(s) {', '.join(sorted(missing))} (need x, y, label)")
+            rows = list(reader)
+    except (UnicodeDecodeError, csv.Error) as exc:  # a binary file, or a broken quote
+        raise ValueError(f"{path}: not a readable CSV text file ({type(exc).__name__}: {exc})") from None
     if len(rows) < 2:
         raise ValueError(f"{path}: need at least 2 data rows, got {len(rows)}")
     try:
