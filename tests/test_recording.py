@@ -21,6 +21,7 @@ from kbgrasp.robot.spec import ARM_JOINTS, HAND_PREFIX, arm_qpos_adr
 from kbgrasp.sim.scene import KNIFE_BODY, Placement, build_scene
 from kbgrasp.sim.smoke import scripted_grasp
 from kbgrasp.tasks import Task
+from conftest import require
 
 HOLD = "train-3/yaw040/tool-use/a1"  # a smoke grasp that holds
 MISS = "train-1/yaw000/delivery/a1"  # a grasp 15 cm above the blade: fails at close
@@ -294,13 +295,29 @@ def _software_vulkan() -> bool:
         Path("/etc/vulkan/icd.d").glob("*.json"))
 
 
-@pytest.mark.skipif(not _software_vulkan(), reason="no Vulkan driver (apt-get install mesa-vulkan-drivers)")
+def _listening(port: int) -> set[str]:
+    """The local addresses (hex, as /proc/net/tcp* write them) listening on ``port``."""
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            address, hex_port = fields[1].rsplit(":", 1)
+            if fields[3] == "0A" and int(hex_port, 16) == port:  # 0A: LISTEN
+                found.add(address)
+    return found
+
+
 def test_the_viewer_draws_hand_and_knife_where_mujoco_has_them(rrd, trials, tmp_path):
+    from kbgrasp.recording.viewer import free_port
+
+    require(_software_vulkan(), "a Vulkan driver (apt-get install mesa-vulkan-drivers libvulkan1)")
     scene, log, _, _ = trials[HOLD]
     model = scene.model
     k = log.stage.index("lift") + 20
     data = replay(model, log.qpos[k])
-    with recording.HeadlessViewer(rrd[0], port=9891) as viewer:
+    port = free_port()
+    with recording.HeadlessViewer(rrd[0], port=port) as viewer:
+        assert _listening(port) == {"0100007F"}, "the viewer must listen on 127.0.0.1 only"
         viewer.show(HOLD, log.time[k])
         poses = viewer.body_poses(HOLD, model)
         png = viewer.screenshot(tmp_path / "scene.png", view="scene")

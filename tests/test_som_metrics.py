@@ -16,7 +16,7 @@ def test_ari_hand_cases():
 
 
 def test_ari_matches_scikit_learn():
-    metrics = pytest.importorskip("sklearn.metrics")
+    from sklearn import metrics  # a main dependency (evaluate's baselines): never skipped
     rng = np.random.default_rng(0)
     for _ in range(20):
         a, b = rng.integers(0, 5, 200), rng.integers(0, 7, 200)

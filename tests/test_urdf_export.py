@@ -8,6 +8,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+import rerun as rr
 import trimesh
 import yourdfpy
 from hypothesis import given, settings
@@ -189,7 +190,6 @@ def test_wam_urdf_content():
     ("wam_bhand", {"/wam_bhand/visual_geometries/link7/link7_visual"}),
 ])
 def test_committed_urdf_loads_in_rerun(tmp_path, name, expected):
-    rr = pytest.importorskip("rerun")
     from rerun.chunk import RrdReader
 
     previous = rr.strict_mode() if hasattr(rr, "strict_mode") else False
@@ -210,7 +210,6 @@ def test_committed_urdf_loads_in_rerun(tmp_path, name, expected):
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")  # yourdfpy mesh loading calls a deprecated trimesh API
 def test_gadget_exports_every_feature_and_agrees_everywhere(tmp_path):
-    rr = pytest.importorskip("rerun")
     m = mujoco.MjModel.from_xml_string(GADGET)
     path = _export(m, tmp_path, "gadget")
     stl = tmp_path / "gadget_meshes" / "tet.stl"

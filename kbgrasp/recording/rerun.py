@@ -20,8 +20,11 @@ model; MuJoCo's wxyz quaternions are logged in Rerun's xyzw order.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -34,6 +37,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 import trimesh
 
+from kbgrasp.files import umask
 from kbgrasp.sim.execution import TrialLog, TrialResult
 from kbgrasp.robot.spec import ARM_JOINTS, HAND_PREFIX, arm_qpos_adr
 from kbgrasp.sim.scene import Scene
@@ -302,15 +306,25 @@ def _fmt(value: Any) -> str:
 def merge_rrd(sources: Sequence[str | Path], out: str | Path) -> Path:
     """Merge ``.rrd`` files into ``out`` with ``rerun rrd merge`` (the CLI in the wheel);
     rows of the same recording id land in one recording. ``out`` may be a source: it is
-    replaced only once the merge has succeeded."""
+    replaced only once the merge has succeeded. The merge goes to the CLI's standard
+    output, a temporary file this process created (``O_EXCL``, unguessable name) beside
+    ``out``, which is then renamed over it: a planted file or symlink is never written."""
     out = Path(out)
-    tmp = out.with_name(out.name + ".merging")
-    cmd = [sys.executable, "-m", "rerun_cli", "rrd", "merge", *map(str, sources), "-o", str(tmp)]
-    done = subprocess.run(cmd, check=False, capture_output=True, text=True)
-    if done.returncode != 0:
-        tmp.unlink(missing_ok=True)
-        raise RuntimeError(f"rerun rrd merge failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
-    tmp.replace(out)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".merging")
+    try:
+        with os.fdopen(fd, "wb") as sink:
+            cmd = [sys.executable, "-m", "rerun_cli", "rrd", "merge", *map(str, sources)]
+            done = subprocess.run(cmd, check=False, stdout=sink, stderr=subprocess.PIPE, text=True)
+            if done.returncode != 0:
+                raise RuntimeError(f"rerun rrd merge failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
+            sink.flush()
+            os.fsync(sink.fileno())
+        os.chmod(tmp, 0o666 & ~umask())
+        os.replace(tmp, out)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
     return out
 
 
@@ -338,7 +352,7 @@ class RrdWriter:
         else:
             self._trials = set()
         self.recording_id = recording_id or self.path.stem
-        self._target = self.path.with_name(self.path.name + ".new") if self._append else self.path
+        self._target = self._new_part() if self._append else self.path
         self._rec: rr.RecordingStream | None = rr.RecordingStream(
             APP_ID, recording_id=self.recording_id, send_properties=False)
         self._rec.set_log_time_enabled(False)  # only sim time: content does not depend on the wall clock
@@ -347,6 +361,13 @@ class RrdWriter:
         if not self._append:
             self._rec.send_recording_name(self.recording_id)
             self._rec.log(WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+
+    def _new_part(self) -> Path:
+        """A new, empty file of a unique name beside the recording, for the appended part
+        (made with ``O_EXCL``: never a planted file or symlink)."""
+        fd, name = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".new")
+        os.close(fd)
+        return Path(name)
 
     def log_trial(self, trial_id: str, scene: Scene, log: TrialLog, result: TrialResult,
                   info: Mapping[str, Any]) -> None:
@@ -395,6 +416,55 @@ def recorded_trials(path: str | Path) -> list[str]:
 # -- Looking at a recording without a display -------------------------------------------------
 
 
+VIEWER_HOST = "127.0.0.1"  # the viewer's own default is 0.0.0.0: every interface
+
+
+def viewer_command(port: int) -> list[str]:
+    """The headless viewer of the rerun-sdk wheel, listening on 127.0.0.1:``port`` only."""
+    import rerun_cli
+
+    return [str(Path(rerun_cli.__file__).parent / "rerun"), "--headless", "--hide-welcome-screen",
+            "--bind", VIEWER_HOST, "--port", str(port), "--memory-limit", "75%"]
+
+
+def spawn_local_viewer(port: int, timeout: float) -> subprocess.Popen:
+    """Start the headless viewer and wait until it accepts connections on ``port``.
+
+    Raises:
+        RuntimeError: it exited first (its last words included) or did not listen in time.
+    """
+    import socket
+
+    env = {**os.environ, "RERUN_APP_ONLY": "true"}  # an app, not a user session: no analytics prompt
+    with tempfile.TemporaryFile() as log:  # not a pipe: a chatty viewer would block on a full one
+        process = subprocess.Popen(viewer_command(port), stdin=subprocess.DEVNULL, stdout=log, stderr=log,
+                                   env=env, start_new_session=True)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if process.poll() is not None:
+                log.seek(0)
+                words = log.read().decode(errors="replace").strip()[-500:]
+                raise RuntimeError(f"the Rerun viewer exited with status {process.returncode}: {words}")
+            with socket.socket() as s:
+                s.settimeout(0.2)
+                if s.connect_ex((VIEWER_HOST, port)) == 0:
+                    return process
+            time.sleep(0.1)
+    stop_process(process)
+    raise RuntimeError(f"the Rerun viewer did not listen on {VIEWER_HOST}:{port} within {timeout:g} s")
+
+
+def stop_process(process: subprocess.Popen, grace: float = 5.0) -> None:
+    """SIGTERM, then SIGKILL after ``grace`` seconds; reaps the process."""
+    if process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(grace)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
 class HeadlessViewer:
     """The Rerun viewer without a window (software Vulkan suffices: Debian's
     ``mesa-vulkan-drivers``), for screenshots and for checking where it draws things.
@@ -405,16 +475,15 @@ class HeadlessViewer:
     def __init__(self, rrd: str | Path, port: int = 9877, timeout: float = 30.0) -> None:
         # The viewer binary that ships with rerun-sdk, driven by an API that is experimental in
         # 0.41: imported only when a viewer is wanted.
-        import rerun_cli
         from rerun.experimental import ViewerClient
 
         self.timeout = timeout
-        self._client = ViewerClient.spawn(headless=True, port=port, hide_welcome_screen=True,
-                                          executable_path=str(Path(rerun_cli.__file__).parent / "rerun"))
+        self._process = spawn_local_viewer(port, timeout)
         try:
+            self._client = ViewerClient.connect(f"rerun+http://{VIEWER_HOST}:{port}/proxy")
             self._client.open(str(Path(rrd).resolve()))
         except BaseException:
-            self._client.quit()
+            stop_process(self._process)
             raise
 
     def show(self, trial_id: str, at: float) -> None:
@@ -467,7 +536,7 @@ class HeadlessViewer:
         return png
 
     def close(self) -> None:
-        self._client.quit()
+        stop_process(self._process)
 
     def __enter__(self) -> Self:
         return self
