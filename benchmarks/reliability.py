@@ -203,6 +203,17 @@ def plant_tmp_symlinks(directory: Path) -> None:
         (directory / name).symlink_to(directory / "victim")
 
 
+def recording_with_planted_names(directory: Path) -> None:
+    """A real one-trial recording t.rrd (and its knowledge base r.sqlite), and the old
+    fixed temporary names t.rrd.new / t.rrd.merging planted as symlinks to a victim."""
+    args = ["collect", "--db", str(directory / "r.sqlite"), "--knife", "train-3", "--yaws", "0", "--tasks",
+            "delivery", "--max-attempts", "3", "--workers", "1", "--quiet", "--rrd", str(directory / "t.rrd")]
+    subprocess.run([sys.executable, "-m", "kbgrasp", *args], check=True, capture_output=True, env=_env({}))
+    (directory / "victim").write_text("precious\n")
+    for name in ("t.rrd.new", "t.rrd.merging"):
+        (directory / name).symlink_to(directory / "victim")
+
+
 def undecodable_copy(directory: Path) -> None:
     shutil.copy(directory / "kb.sqlite", directory / UNDECODABLE)
 
@@ -280,6 +291,15 @@ CASES: list[Case] = [
     Case("planted-tmp-symlinks", "export --out x.csv with x.csv.tmp (and the old .creating/.new/.merging "
          "names) planted as symlinks to a victim file", ("export", "--db", DB, "--out", "{dir}/x.csv"), 0,
          "wrote 2 candidates", setup=plant_tmp_symlinks, db="victim", origin="issue"),
+    Case("planted-rrd-symlinks", "collect --rrd appending to a recording, with t.rrd.new and t.rrd.merging "
+         "planted as symlinks to a victim file", ("collect", "--db", "{dir}/r.sqlite", "--knife", "train-3", "--yaws",
+                                                  "90", "--tasks", "delivery", "--max-attempts", "3", "--workers",
+                                                  "1", "--quiet", "--rrd", "{dir}/t.rrd"), 0, "(1 run now, 0 already done)",
+         setup=recording_with_planted_names, db="victim", origin="issue", needs_sim=True),
+    Case("dims-distinct", "collect --knife 29.601,5.1,2.1 beside train-3: 0.01 mm apart, a slot of its own",
+         ("collect", "--db", DB, "--knife", "29.601,5.1,2.1", "--yaws", "0", "--tasks", "delivery", "--max-attempts",
+          "3", "--workers", "1", "--quiet"), 0, "(1 run now, 0 already done)", changes_db=True, origin="issue",
+         needs_sim=True),
     # Our own.
     Case("db-is-directory", "--db names a directory", ("export", "--db", "{dir}/adir", "--out", "{dir}/x.csv"),
          2, "is a directory", setup=directory_as_db),
@@ -307,6 +327,9 @@ CASES: list[Case] = [
          "is not a regular file"),
     Case("out-read-only-dir", "export --out into a read-only mount", ("export", "--db", DB, "--out", "{dir}/x.csv"),
          2, "read-only file system", mount="ro"),
+    Case("db-dir-read-only", "collect --db a new file in a read-only mount (root: mode bits would not stop it)",
+         ("collect", "--db", "{dir}/new.sqlite", *BASE_COLLECT), 2, "read-only file system", mount="ro",
+         db="new.sqlite"),
     Case("out-full-disk", "export --out onto a full disk", ("export", "--db", DB, "--out", "{dir}/x.csv"), 2,
          "disk full", mount="full"),
     Case("json-is-directory", "collect --json naming a directory", (*COLLECT, "--json", "{dir}"), 2,

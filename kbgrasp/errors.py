@@ -64,8 +64,13 @@ def describe_os_error(exc: OSError, what: str | Path | None = None) -> str:
 
 def describe(exc: BaseException) -> str | None:
     """The one line for an expected failure, or None if ``exc`` is not one (a bug)."""
+    from concurrent.futures.process import BrokenProcessPool
+
     if isinstance(exc, UserError | ValueError) and not isinstance(exc, UnicodeError):
         return str(exc)
+    if isinstance(exc, BrokenProcessPool):  # the OOM killer or a kill from outside, not our bug
+        return ("a worker process died (killed from outside, or out of memory); what was stored before is "
+                "kept; run the command again, with fewer --workers if memory is short")
     if isinstance(exc, OSError) and (exc.filename is not None or exc.errno in CAUSES):
         return describe_os_error(exc)
     return None
