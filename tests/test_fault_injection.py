@@ -329,3 +329,18 @@ def test_sigterm_ends_a_replay_at_a_trial_boundary(tiny_kb, tmp_path):
     after = _codebook(db)
     assert after[1] == before[1] and np.array_equal(after[0], before[0])
     _sound(db)
+
+
+def test_sigterm_ends_a_collection_between_attempts(tmp_path):
+    """SIGTERM after the first slot: exit status 143, one line, the finished slot kept."""
+    db = tmp_path / "kb.sqlite"
+    proc = _spawn(["collect", "--db", str(db), "--workers", "1", *COLLECT])
+    deadline = time.monotonic() + 60
+    while _candidates(db) < 1 and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGTERM)
+    _stdout, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert len(err.strip().splitlines()) == 1 and "interrupted" in err and "resume" in err
+    counts = _sound(db)
+    assert 1 <= counts["slots"] < N_SLOTS and counts["slots"] == counts["candidates"]
