@@ -2,7 +2,7 @@
 <mujoco model="kbgrasp_knife_scene">
   <compiler angle="radian"/>
 
-  <option impratio="10" integrator="implicitfast" cone="elliptic" noslip_iterations="3"/>
+  <option impratio="10" noslip_tolerance="1e-05" integrator="implicitfast" cone="elliptic" noslip_iterations="3"/>
 
   <size nkey="2"/>
 
