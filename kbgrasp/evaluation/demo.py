@@ -7,7 +7,6 @@ Rerun viewer's own headless screenshot.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from collections.abc import Callable
@@ -15,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from kbgrasp.errors import UserError
+from kbgrasp.files import write_atomic, write_json
 from kbgrasp.evaluation.experiments import Sizes, evaluate
 from kbgrasp.evaluation.sizes import DEMO_QUICK, DemoSize
 from kbgrasp.evaluation.report import evaluation_tables
@@ -48,10 +48,10 @@ def run_evaluation(db: Path, sizes: Sizes, seed: int, workers: int, codebook: st
     json_path = json_path or out / "evaluation.json"
     try:
         out.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(json.dumps(result, indent=1) + "\n")
-        (out / "evaluation.md").write_text("# Evaluation\n\n" + tables + "\n")
     except OSError as exc:
         raise UserError(f"cannot write the results: {exc}") from None
+    write_json(json_path, result, "the evaluation", indent=1)  # whole or not at all
+    write_atomic(out / "evaluation.md", ("# Evaluation\n\n" + tables + "\n").encode(), "the tables")
     return result, tables, json_path
 
 
@@ -126,7 +126,7 @@ def run_demo(out: Path, seed: int = 0, workers: int = 1, size: DemoSize = DEMO_Q
         old.unlink(missing_ok=True)
     queries = [Query(PRESETS[k], y, task) for k in NOVEL_KNIVES for y in size.replay_yaws for task in Task]
     replayed = replay_knowledge_base(db, DEFAULT_NAME, queries, True, workers, rrd)
-    replay_json.write_text(json.dumps({"trials": replayed["trials"], "summary": replayed["summary"]}, indent=2))
+    write_json(replay_json, {"trials": replayed["trials"], "summary": replayed["summary"]}, "the replay")
     s = replayed["summary"]
     say(f"{s['successes']}/{s['trials']} trials succeeded; {replayed['updates']} updates stored")
     steps["replay"] = time.perf_counter() - t
