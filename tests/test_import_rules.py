@@ -19,7 +19,8 @@ PACKAGE = ROOT / "kbgrasp"
 
 # Bottom-up. A module of layer i may import kbgrasp modules of layers <= i.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("kbgrasp", "kbgrasp.errors", "kbgrasp.paths", "kbgrasp.tasks", "kbgrasp.files", "kbgrasp.workers"),
+    ("kbgrasp", "kbgrasp.errors", "kbgrasp.paths", "kbgrasp.tasks", "kbgrasp.files", "kbgrasp.interrupt",
+     "kbgrasp.workers"),
     ("kbgrasp.som",),
     ("kbgrasp.psi",),
     ("kbgrasp.robot",),
@@ -78,7 +79,10 @@ def layer_of(name: str) -> int:
     best, best_len = None, -1
     for i, prefixes in enumerate(LAYERS):
         for prefix in prefixes:
-            if (name == prefix or name.startswith(prefix + ".")) and len(prefix) > best_len:
+            # The package itself is a prefix of everything: it stands for its own __init__ only, so a
+            # new top-level module must be placed in LAYERS explicitly.
+            inside = name.startswith(prefix + ".") and prefix != "kbgrasp"
+            if (name == prefix or inside) and len(prefix) > best_len:
                 best, best_len = i, len(prefix)
     assert best is not None, f"{name} is in no layer of LAYERS"
     return best
