@@ -20,7 +20,6 @@ import argparse
 import hashlib
 import json
 import os
-import shlex
 import shutil
 import sqlite3
 import subprocess

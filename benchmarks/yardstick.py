@@ -13,12 +13,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from kbgrasp.robot.yardstick import WAM_SHA256, bare_arm_steps_per_second, describe  # noqa: E402,F401
-
-
-def bare_equivalents(wall_s: float, bare_steps_per_s: float) -> float:
-    """A wall time as bare-arm steps: what the same job costs on any machine."""
-    return wall_s * bare_steps_per_s
+from kbgrasp.robot.yardstick import WAM_SHA256, bare_arm_steps_per_second, describe  # noqa: E402,F401 (re-exported)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,20 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
+def count_candidates(db) -> int:
+    """Candidates in a knowledge base as another process sees it now (0 while it cannot be read)."""
+    import sqlite3
+
+    try:
+        conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5)
+        try:
+            return conn.execute("SELECT COUNT(*) FROM candidates").fetchone()[0]
+        finally:
+            conn.close()
+    except sqlite3.Error:
+        return 0
+
+
 def require(available: bool, what: str) -> None:
     """Skip a test that needs ``what`` on a machine without it, but fail in CI (``CI`` set,
     as .ci/run does), where everything it needs is installed: in CI nothing skips."""

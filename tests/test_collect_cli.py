@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import count_candidates
 
 from kbgrasp.knowledge import store as knowledge_base
 from kbgrasp.cli import main
@@ -41,21 +42,10 @@ def _digest(path):
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _candidates(db):
-    try:
-        conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5)
-        try:
-            return conn.execute("SELECT COUNT(*) FROM candidates").fetchone()[0]
-        finally:
-            conn.close()
-    except sqlite3.Error:
-        return 0
-
-
 def _wait_for_candidates(proc, db, n=1, timeout=90):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
-        if _candidates(db) >= n:
+        if count_candidates(db) >= n:
             return
         assert proc.poll() is None, proc.communicate()
         time.sleep(0.05)
@@ -189,7 +179,7 @@ def test_ctrl_c_keeps_finished_slots_and_exits_130(tmp_path):
     assert _all_gone(workers)
 
 
-def _fake_collect_slot(slot, seed, max_attempts=10, record=False, scene_config=None):
+def _fake_collect_slot(slot, seed, max_attempts=10, record=False, physics=None):
     """A slot whose first attempt fails and second succeeds, without simulation."""
     from kbgrasp.knowledge.collection import Attempt, SlotOutcome, candidate_psi
     from kbgrasp.sim.execution import TrialResult

@@ -30,7 +30,6 @@ import os
 import random
 import shutil
 import signal
-import sqlite3
 import subprocess
 import sys
 import threading
@@ -38,6 +37,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from conftest import count_candidates
 
 from kbgrasp import psi as layout
 from kbgrasp.knowledge.store import KnowledgeBase, inspect
@@ -136,17 +136,6 @@ def _spawn(args: list[str]) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
-def _candidates(db: Path) -> int:
-    try:
-        conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5)
-        try:
-            return conn.execute("SELECT COUNT(*) FROM candidates").fetchone()[0]
-        finally:
-            conn.close()
-    except sqlite3.Error:
-        return 0
-
-
 def _sound(db: Path) -> dict:
     report = inspect(db)
     assert report.ok, report.problems
@@ -155,7 +144,7 @@ def _sound(db: Path) -> dict:
 
 def _wait_for_commit(run: Run, db: Path, before: int, limit: float = 20.0) -> None:
     deadline = time.monotonic() + limit
-    while time.monotonic() < deadline and run.alive() and _candidates(db) <= before:
+    while time.monotonic() < deadline and run.alive() and count_candidates(db) <= before:
         time.sleep(0.01)
 
 
@@ -169,7 +158,7 @@ def collect_chain(zygote: Zygote, work: Path, rng: random.Random, log: list) -> 
         assert runs <= 3 * KILLS, log
         workers = 2 if runs in POOL_RUNS else 1  # a pool costs ~3 s of start-up per run
         started = time.monotonic()
-        done_before = _candidates(db)
+        done_before = count_candidates(db)
         run = zygote.start(["collect", "--db", str(db), "--workers", str(workers), *COLLECT],
                            work / f"collect{runs}.out")
         if rng.random() < 0.5:  # at a random time
@@ -336,7 +325,7 @@ def test_sigterm_ends_a_collection_between_attempts(tmp_path):
     db = tmp_path / "kb.sqlite"
     proc = _spawn(["collect", "--db", str(db), "--workers", "1", *COLLECT])
     deadline = time.monotonic() + 60
-    while _candidates(db) < 1 and time.monotonic() < deadline and proc.poll() is None:
+    while count_candidates(db) < 1 and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.01)
     proc.send_signal(signal.SIGTERM)
     _stdout, err = proc.communicate(timeout=60)

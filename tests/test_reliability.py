@@ -9,7 +9,6 @@ timeout, the crash log) and concurrent collects on one new file.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 import sqlite3

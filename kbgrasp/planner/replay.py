@@ -28,7 +28,6 @@ from kbgrasp.knowledge.collection import Slot, candidate_psi
 from kbgrasp.sim.execution import TrialLog, TrialResult
 from kbgrasp.sim.trial import run_trial
 from kbgrasp.knife.dims import KnifeDims
-from kbgrasp.psi import yaw_quat
 from kbgrasp.sim.scene import DEFAULT_PHYSICS, Physics, Placement
 from kbgrasp.som import Codebook
 from kbgrasp.tasks import Task
@@ -75,7 +74,7 @@ def execute_grasp(query: Query, grasp: np.ndarray, code: int, physics: Physics =
 
 def select(codebook: Codebook, query: Query) -> int:
     """Eq 13 for a query: the code nearest to its task, dims [cm] and yaw quaternion."""
-    return codebook.select(query.task, query.knife.as_cm, yaw_quat(query.yaw_deg))
+    return codebook.select(query.task, query.knife.as_cm, query.placement.quat)
 
 
 Learner = Callable[[Codebook, list[np.ndarray]], Codebook]

@@ -97,9 +97,8 @@ class Simulation:
         self._arm_act = arm_actuator_ids(self.model)
         self._knife = self.model.body(KNIFE_BODY).id
         self._palm = self.model.site(PALM_SITE).id
-        self._hand_geoms = {i for i in range(self.model.ngeom) if self.model.geom(i).name.startswith(HAND_PREFIX)}
-        self._hand_geom_mask = np.zeros(self.model.ngeom, dtype=bool)
-        self._hand_geom_mask[list(self._hand_geoms)] = True
+        self._hand_geom_mask = np.array([self.model.geom(i).name.startswith(HAND_PREFIX)
+                                         for i in range(self.model.ngeom)], dtype=bool)
         self._part_of = {gid: part for part, ids in scene.knife_geom_ids.items() for gid in ids}
         self.reference: tuple[np.ndarray, np.ndarray] | None = None
         self._board = self.model.geom(BOARD_GEOM).id
@@ -315,12 +314,8 @@ class Simulation:
         return self.board_force()[0]
 
     def hand_touches_board(self) -> bool:
-        board = self._board
-        for i in range(self.data.ncon):
-            c = self.data.contact[i]
-            if board in (c.geom1, c.geom2) and ({int(c.geom1), int(c.geom2)} & self._hand_geoms):
-                return True
-        return False
+        found = self._contacts_with(self._board_mask)
+        return bool(found.size) and bool(self._hand_geom_mask[self.data.contact.geom[found]].any())
 
     def is_hand_geom(self, name: str) -> bool:
         return name.startswith(HAND_PREFIX)
