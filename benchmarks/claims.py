@@ -1,18 +1,37 @@
-"""The paper's claims under measurement (issue 14): sign, the 36, convergence, Figs. 4/5.
+"""The paper's claims under measurement (issue 14): every study, on several knowledge bases.
 
     MUJOCO_GL=egl nice -n 10 .venv/bin/python benchmarks/claims.py --db KB [--db KB2 ...]
-        [--seeds 10] [--epochs 30] [--out results/claims] [--write-notes] [--full]
+        [--field-db FKB ...] [--studies cpu,validate,sweep,learning] [--out results/claims]
+        [--workers 2] [--full] [--write-notes]
 
-Runs :func:`kbgrasp.evaluation.claims.run_claims` on the candidates of each knowledge base
-(``--db``, repeatable: knowledge bases collected with different seeds show the spread) and
-on the seeded synthetic knife sets, writes ``claims.json`` and ``convergence.png`` into
-``--out``, prints the claims table and the cost in bare-arm-step equivalents (wall time x
-the bare arm's steps/s measured in this run, kbgrasp.robot.yardstick). ``--write-notes``
-puts the table at the top of docs/paper-notes.md and the plot in docs/img/convergence.png.
-Without ``--validate-deltas`` no trial is simulated: this is CPU-cheap (about a minute at the
-defaults on a quiet machine). ``--validate-deltas YAWS`` adds the leave-one-knife-out choice of
-the delta reading (item 6): 6 folds x len(YAWS) x 2 tasks x 2 readings trials.
-``--full`` doubles the seeds and the epochs.
+Studies (``--studies``, comma-separated; default ``cpu``), each writing its JSON into ``--out``
+(a rerun of a study replaces its file; every simulated trial is kept in ``--out``/trials.jsonl,
+:class:`kbgrasp.evaluation.trialcache.TrialCache`, so a stopped study resumes and no (query,
+grasp) is simulated twice):
+
+* ``collect``: the knowledge bases themselves, ``--kb-dir DIR --kb-seeds 0,1,2``: the paper's 432
+  slots (``DIR/paper_s{S}.sqlite``) and the field world's 6 knives x ``--field-placements`` x 2
+  tasks (``DIR/field_s{S}.sqlite``, at most ``--field-max-attempts`` attempts a slot), each
+  with the default codebook built; resumed like ``kbgrasp collect``. They become the
+  ``--db`` / ``--field-db`` of the other studies when those are not given.
+* ``cpu``: :func:`kbgrasp.evaluation.claims.run_claims` on every ``--db``: sign, the 36,
+  convergence (``--seeds``, ``--epochs``), Figs. 4/5, codes after updates (``claims.json``,
+  ``convergence.png``); no trial.
+* ``validate``: the delta readings by leave-one-knife-out on every ``--db``
+  (``--validate-deltas`` yaws, default 0,60,...,300: 144 trials a knowledge base).
+* ``sweep``: success against the number of codes (:mod:`kbgrasp.evaluation.budget_sweep`)
+  on every ``--db``: 72 Table IV trials a point (``--full``: 216).
+* ``learning``: updates that can learn (:mod:`kbgrasp.evaluation.learning`) on every ``--db``
+  (the paper's world) and ``--field-db`` (the field world): ``--stream`` placements (x 2
+  tasks) learned with exploration (``--max-attempts``), measured on ``--held-out``
+  placements at ``--points`` points (``--full``: twice the stream and the held-out set).
+
+After the studies the claims table is rendered from every JSON in ``--out``, and the sweep's
+and the learning study's plots (``code_budget.png``, ``learning.png``); ``--write-notes``
+puts the table at the top of docs/paper-notes.md, the plots into docs/img/ and the summary the
+demo's report reads into kbgrasp/evaluation/claims_measured.json. Each run appends its cost
+(wall time x the bare arm's steps/s measured at its start and end, the lower,
+kbgrasp.robot.yardstick) to ``--out``/costs.jsonl; the rendered table states their sum.
 """
 
 from __future__ import annotations
@@ -59,78 +78,287 @@ def write_notes(table: str, command: str) -> None:
     NOTES.write_text(text)
 
 
+STUDIES = ("collect", "cpu", "validate", "sweep", "learning")
+
+
+def _name(db: Path) -> str:
+    return db.stem
+
+
+def log_cost(out: Path, part: str, cost: dict) -> None:
+    with (out / "costs.jsonl").open("a") as f:
+        f.write(json.dumps({"part": part, **cost}) + "\n")
+
+
+def collect_kbs(args) -> None:
+    """The paper's 432 slots and the field world's slots, per seed, each built."""
+    from kbgrasp.knife.dims import PRESETS, TRAINING_KNIVES, TRAINING_YAWS_DEG
+    from kbgrasp.knowledge.collect import build_slots, collect, field_slots
+    from kbgrasp.knowledge.store import KnowledgeBase
+    from kbgrasp.planner.build import DEFAULT_NAME, NetworkParameters, build_codebook
+    from kbgrasp.tasks import Task
+
+    args.kb_dir.mkdir(parents=True, exist_ok=True)
+    for seed in args.kb_seeds:
+        for world in ("paper", "field"):
+            db = args.kb_dir / f"{world}_s{seed}.sqlite"
+            if world == "paper":
+                slots = build_slots([PRESETS[k] for k in TRAINING_KNIVES], TRAINING_YAWS_DEG, list(Task))
+                attempts = 10
+            else:
+                if args.field_placements == 0:
+                    continue
+                slots = field_slots(seed, None, list(Task), args.field_placements)
+                attempts = args.field_max_attempts
+            summary = collect(db, slots, seed, attempts, args.workers)
+            with KnowledgeBase.open(db) as kb:
+                if "som" not in kb.codebook_names() or summary["run"]["slots_run"]:
+                    build_codebook(kb, NetworkParameters(), DEFAULT_NAME)
+                n = len(kb.candidates())
+            print(f"  {db}: {len(slots)} slots, {n} candidates ({summary['run']['attempts_run']} attempts run now)",
+                  flush=True)
+            if summary["run"]["interrupted"]:
+                raise KeyboardInterrupt
+
+
+def load_built(db: Path):
+    from kbgrasp.knowledge.store import KnowledgeBase
+
+    with KnowledgeBase.open(db, readonly=True) as kb:
+        table = kb.candidates()
+        codebook, _ = kb.load_built_codebook("som")
+        return kb.seed, table, codebook
+
+
+def run_sweep_study(args, cache, executor) -> None:
+    from kbgrasp.evaluation.budget_sweep import DEFAULT_YAWS, FULL_YAWS, run_sweep, sweep_queries
+
+    (args.out / "sweep").mkdir(exist_ok=True)
+    from kbgrasp.evaluation.budget_sweep import ALL, SIZES
+
+    yaws = [float(y) for y in args.sweep_yaws.split(",")] if args.sweep_yaws else FULL_YAWS if args.full else DEFAULT_YAWS
+    queries = sweep_queries(yaws)
+    sizes = [ALL if s.strip() == ALL else int(s) for s in args.sweep_sizes.split(",")] if args.sweep_sizes \
+        else [*SIZES, ALL]
+    for db in args.db:
+        seed, table, _ = load_built(db)
+        t0 = time.perf_counter()
+        r = run_sweep(table, queries, cache, executor, sizes=sizes, seed=seed or 0)
+        r.update({"db": str(db), "kb_seed": seed, "candidates": len(table), "wall_s": time.perf_counter() - t0})
+        (args.out / "sweep" / f"{_name(db)}.json").write_text(json.dumps(r, indent=1) + "\n")
+        print(f"  sweep {db.name}: {r['trials_asked']} trials asked, {r['cache']['executed']} simulated now "
+              f"({r['cache']['distinct_trials']} distinct)", flush=True)
+
+
+def run_learning_study(args, cache, executor) -> None:
+    from kbgrasp.evaluation.learning import field_sets, paper_sets, run_learning
+
+    (args.out / "learning").mkdir(exist_ok=True)
+    scale = 2 if args.full else 1
+    for world, dbs in (("paper", args.db), ("field", args.field_db)):
+        for db in dbs:
+            seed, table, codebook = load_built(db)
+            make = paper_sets if world == "paper" else field_sets
+            per = args.stream * scale if world == "paper" else max(1, args.stream * scale // 6)
+            held = args.held_out * scale if world == "paper" else max(1, args.held_out * scale // 6)
+            stream, held_out = make(seed or 0, per, held)
+            t0 = time.perf_counter()
+            r = run_learning(codebook, table, stream, held_out, cache, executor, args.max_attempts, args.points)
+            r.update({"db": str(db), "kb_seed": seed, "world": world, "candidates": len(table),
+                      "wall_s": time.perf_counter() - t0})
+            (args.out / "learning" / f"{world}_{_name(db)}.json").write_text(json.dumps(r, indent=1) + "\n")
+            curve = {n: [c["successes"] for c in p["curve"]] for n, p in r["planners"].items()}
+            print(f"  learning {world} {db.name}: held-out successes at {r['checkpoints']}: {curve}", flush=True)
+
+
+def gather(out: Path) -> dict:
+    """Every study's JSON in ``out`` as one result for claims_table."""
+    result = json.loads((out / "claims.json").read_text()) if (out / "claims.json").is_file() else {}
+    sweeps = {p.stem: json.loads(p.read_text()) for p in sorted((out / "sweep").glob("*.json"))}
+    if sweeps:
+        result["budget_sweep"] = {"knowledge_bases": sweeps}
+    learning: dict = {}
+    for p in sorted((out / "learning").glob("*.json")):
+        r = json.loads(p.read_text())
+        learning.setdefault(r["world"], {})[p.stem] = r
+    if learning:
+        result["learning"] = learning
+    validation = {p.stem: json.loads(p.read_text()) for p in sorted((out / "validate").glob("*.json"))}
+    if validation:
+        result["delta_validation_by_kb"] = validation
+        result["delta_validation"] = next(iter(validation.values()))
+    costs = [json.loads(line) for line in (out / "costs.jsonl").read_text().splitlines()] \
+        if (out / "costs.jsonl").is_file() else []
+    result["costs"] = {"runs": costs, "bare_arm_step_equivalents": sum(c["bare_arm_step_equivalents"] for c in costs),
+                       "wall_s": sum(c["wall_s"] for c in costs)}
+    return result
+
+
+def summary_for_report(result: dict) -> dict:
+    """What the demo's report carries from the benchmark: the studies' JSON without trial lists."""
+    keep = {k: result[k] for k in ("budget_sweep", "learning", "delta_validation", "delta_validation_by_kb", "costs")
+            if k in result}
+    for world in keep.get("learning", {}).values():
+        for r in world.values():
+            for p in r["planners"].values():
+                for c in p["curve"]:
+                    c.pop("outcomes", None)
+    if "costs" in keep:
+        keep["costs"] = {k: v for k, v in keep["costs"].items() if k != "runs"}
+    return keep
+
+
 def main(argv=None) -> int:  # noqa: C901 (one script, read top to bottom)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--db", action="append", type=Path, default=[], help="a knowledge base (repeatable)")
+    ap.add_argument("--db", action="append", type=Path, default=[], help="a paper-world knowledge base (repeatable)")
+    ap.add_argument("--field-db", action="append", type=Path, default=[], help="a field-world knowledge base (repeatable)")
+    ap.add_argument("--studies", default="cpu", help=f"comma-separated, of {', '.join(STUDIES)} (default cpu)")
+    ap.add_argument("--kb-dir", type=Path, default=Path("results/claims/kbs"))
+    ap.add_argument("--kb-seeds", default="0,1,2")
+    ap.add_argument("--field-placements", type=int, default=6, help="collect: field placements per knife")
+    ap.add_argument("--field-max-attempts", type=int, default=4)
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--out", type=Path, default=Path("results/claims"))
     ap.add_argument("--write-notes", action="store_true")
-    ap.add_argument("--full", action="store_true", help="twice the seeds and epochs")
-    ap.add_argument("--validate-deltas", metavar="YAWS",
-                    help="also choose the delta reading by leave-one-knife-out on the first --db's six training "
-                         "knives at these yaws (e.g. 0,60,120,180,240,300: 144 trials), with --workers")
+    ap.add_argument("--full", action="store_true",
+                    help="cpu: twice the seeds and epochs; sweep: 216 trials a point; learning: twice the sets")
+    ap.add_argument("--validate-deltas", metavar="YAWS", default="0,60,120,180,240,300",
+                    help="validate: the held-out knife's yaws (default 6: 144 trials a knowledge base)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--sweep-yaws", metavar="YAWS", help="sweep: the Table IV knives' yaws (default every 30 deg: "
+                    "72 trials a point; --full every 10: 216)")
+    ap.add_argument("--sweep-sizes", metavar="N,...", help="sweep: the code counts (default 12,24,36,48,96,all)")
+    ap.add_argument("--stream", type=int, default=24, help="learning: stream placements (x 2 tasks)")
+    ap.add_argument("--held-out", type=int, default=24, help="learning: held-out placements (x 2 tasks)")
+    ap.add_argument("--points", type=int, default=3, help="learning: points along the stream, 0 and the end included")
+    ap.add_argument("--max-attempts", type=int, default=3, help="learning: executions a stream query at most")
     ap.add_argument("--validation-json", type=Path, metavar="FILE",
                     help="take the leave-one-knife-out result from FILE (a previous run's delta_validation) instead")
     args = ap.parse_args(argv)
+    studies = [s.strip() for s in args.studies.split(",") if s.strip()]
+    bad = [s for s in studies if s not in STUDIES]
+    if bad:
+        ap.error(f"unknown study {bad[0]!r} (of {', '.join(STUDIES)})")
+    args.kb_seeds = [int(s) for s in args.kb_seeds.split(",") if s.strip()]
     if args.full:
         args.seeds, args.epochs = 2 * args.seeds, 2 * args.epochs
 
-    from kbgrasp.evaluation.claims import claims_table, render_claims, run_claims
+    from kbgrasp.evaluation.claims import claims_table, jsonable, render_claims, run_claims
+    from kbgrasp.evaluation.trialcache import Cost, TrialCache
     from kbgrasp.knowledge.store import KnowledgeBase
-    from kbgrasp.robot.yardstick import bare_arm_steps_per_second
-    from kbgrasp.som.study.convergence import plot
+    from kbgrasp.workers import spawn_executor
 
-    bare = bare_arm_steps_per_second()
-    t0 = time.perf_counter()
-    sets = {}
-    for db in args.db:
-        with KnowledgeBase.open(db, readonly=True) as kb:
-            seed = kb.seed
-            sets[f"collected seed {seed} ({db.name})"] = kb.candidates().psi
-    result = run_claims(sets, seeds=args.seeds, epochs=args.epochs)
-    if args.validation_json:
-        loaded = json.loads(args.validation_json.read_text())
-        result["delta_validation"] = {k: v for k, v in loaded.get("delta_validation", loaded).items() if k != "cost"}
-    elif args.validate_deltas:
-        from kbgrasp.evaluation.claims import leave_one_knife_out
-
-        with KnowledgeBase.open(args.db[0], readonly=True) as kb:
-            table = kb.candidates()
-        yaws = [float(y) for y in args.validate_deltas.split(",")]
-        result["delta_validation"] = leave_one_knife_out(
-            table, yaws, args.workers, on_trial=lambda n, k, w, t: print(f"  {n}: {k} {w}/{t}", flush=True))
     args.out.mkdir(parents=True, exist_ok=True)
-    panels = [(name, c["runs"]) for name, c in result["convergence"].items()]
-    plot(panels, args.out / "convergence.png")
-    wall = time.perf_counter() - t0
-    bare_after = bare_arm_steps_per_second()
-    result["cost"] = {"wall_s": wall, "bare_arm_steps_per_s": [bare, bare_after],
-                      "bare_arm_step_equivalents": wall * min(bare, bare_after)}
-    (args.out / "claims.json").write_text(json.dumps(_jsonable(result), indent=1) + "\n")
-    table = render_claims(claims_table(_jsonable(result)))
-    print(table)
-    for name, rows in result["thirty_six"].items():
-        print(f"\nthe 36, {name}:")
-        for r in rows:
-            print(f"  {r['deltas']:<36} {r['start']:<26} {r['log']:<6} dims {r['dims']:>3} orientation "
-                  f"{r['orientation']:>3} codes {r['grasp']:>4}")
-    for name, c in result["convergence"].items():
-        print(f"\nconvergence, {name}:")
-        for m, s in c["summary"].items():
-            print(f"  {m:<16} epochs mean {s['epochs_mean']:.1f} median {s['epochs_median']:.1f} "
-                  f"[{s['epochs_min']}, {s['epochs_max']}]  QE initial {s['qe_initial_mean']:.4f} "
-                  f"final {s['qe_final_mean']:.4f}")
-    print(f"\ncost: {wall:.0f} s wall x {min(bare, bare_after):,.0f} bare-arm steps/s = "
-          f"{result['cost']['bare_arm_step_equivalents']:.3g} bare-arm-step equivalents (machine shared)")
+    if not args.db:
+        args.db = sorted(args.kb_dir.glob("paper_s*.sqlite")) if "collect" not in studies else \
+            [args.kb_dir / f"paper_s{s}.sqlite" for s in args.kb_seeds]
+    if not args.field_db:
+        args.field_db = sorted(args.kb_dir.glob("field_s*.sqlite")) if "collect" not in studies else \
+            [args.kb_dir / f"field_s{s}.sqlite" for s in args.kb_seeds if args.field_placements]
+    cost = Cost.start()
+    cache = TrialCache(args.out / "trials.jsonl")
+    if cache.discarded:
+        print(f"trial cache: outcomes of other physics ({cache.discarded}) set aside as trials.jsonl.stale")
+    executor = spawn_executor(args.workers) if args.workers > 1 else None
+    try:
+        if "collect" in studies:
+            print("== collect", flush=True)
+            collect_kbs(args)
+        if "cpu" in studies:
+            print("== cpu: sign, the 36, convergence, Figs. 4/5, updates", flush=True)
+            from kbgrasp.som.study.convergence import plot
+
+            sets = {}
+            for db in args.db:
+                with KnowledgeBase.open(db, readonly=True) as kb:
+                    sets[f"collected seed {kb.seed} ({db.name})"] = kb.candidates().psi
+            result = run_claims(sets, seeds=args.seeds, epochs=args.epochs)
+            plot([(name, c["runs"]) for name, c in result["convergence"].items()], args.out / "convergence.png")
+            (args.out / "claims.json").write_text(json.dumps(_jsonable(result), indent=1) + "\n")
+            for name, rows in result["thirty_six"].items():
+                print(f"\nthe 36, {name}:")
+                for r in rows:
+                    print(f"  {r['deltas']:<36} {r['start']:<26} {r['log']:<6} dims {r['dims']:>3} orientation "
+                          f"{r['orientation']:>3} codes {r['grasp']:>4}")
+            for name, c in result["convergence"].items():
+                print(f"\nconvergence, {name}:")
+                for m, s in c["summary"].items():
+                    print(f"  {m:<16} epochs mean {s['epochs_mean']:.1f} median {s['epochs_median']:.1f} "
+                          f"[{s['epochs_min']}, {s['epochs_max']}]  QE initial {s['qe_initial_mean']:.4f} "
+                          f"final {s['qe_final_mean']:.4f}")
+        if "validate" in studies:
+            print("== validate: the delta readings by leave-one-knife-out", flush=True)
+            from kbgrasp.evaluation.claims import leave_one_knife_out
+
+            (args.out / "validate").mkdir(exist_ok=True)
+            yaws = [float(y) for y in args.validate_deltas.split(",")]
+            for db in args.db:
+                if args.validation_json:
+                    loaded = json.loads(args.validation_json.read_text())
+                    v = {k: x for k, x in loaded.get("delta_validation", loaded).items() if k != "cost"}
+                else:
+                    with KnowledgeBase.open(db, readonly=True) as kb:
+                        table = kb.candidates()
+                    v = leave_one_knife_out(table, yaws, args.workers,
+                                            on_trial=lambda n, k, w, t: print(f"  {n}: {k} {w}/{t}", flush=True))
+                (args.out / "validate" / f"{_name(db)}.json").write_text(json.dumps(v, indent=1) + "\n")
+                if args.validation_json:
+                    break
+        if "sweep" in studies:
+            print("== sweep: success against the number of codes", flush=True)
+            run_sweep_study(args, cache, executor)
+        if "learning" in studies:
+            print("== learning: a stream with updates, a held-out set without", flush=True)
+            run_learning_study(args, cache, executor)
+    finally:
+        if executor is not None:
+            executor.shutdown(cancel_futures=True)
+        spent = cost.done()
+        log_cost(args.out, ",".join(studies), {**spent, "trials_simulated": cache.stats.executed,
+                                               "trials_reused": cache.stats.reused})
+        print(f"\nthis run: {spent['wall_s']:.0f} s wall x {spent['bare_arm_steps_per_s']:,.0f} bare-arm steps/s = "
+              f"{spent['bare_arm_step_equivalents']:.3g} bare-arm-step equivalents; {cache.stats.executed} trials "
+              f"simulated, {cache.stats.reused} reused (machine shared)", flush=True)
+
+    result = gather(args.out)
+    from kbgrasp.evaluation.budget_sweep import plot_sweep, sweep_table, unmet
+    from kbgrasp.evaluation.learning import plot_learning
+
+    if "budget_sweep" in result:
+        sw = result["budget_sweep"]["knowledge_bases"]
+        plot_sweep(sw, args.out / "code_budget.png")
+        print("\n" + sweep_table(sw))
+        for line in unmet(sw):
+            print("  not met: " + line)
+    if "learning" in result:
+        plot_learning(result["learning"], args.out / "learning.png")
+    table = render_claims(claims_table(jsonable(result))) if "thirty_six" in result else \
+        render_claims([r for r in claims_table_partial(result)])
+    print("\n" + table)
+    total = result["costs"]
+    print(f"\nall runs in {args.out}: {total['wall_s']:.0f} s, {total['bare_arm_step_equivalents']:.3g} "
+          "bare-arm-step equivalents")
     if args.write_notes:
-        command = "nice -n 10 python benchmarks/claims.py " + " ".join(f"--db {d}" for d in args.db) + " --write-notes"
+        command = ("nice -n 10 python benchmarks/claims.py --studies collect,cpu,validate,sweep,learning "
+                   f"--write-notes (all parts; {total['bare_arm_step_equivalents']:.2g} bare-arm-step equivalents "
+                   f"in {total['wall_s']:.0f} s on the loaded machine)")
         write_notes(table, command)
-        img = ROOT / "docs" / "img" / "convergence.png"
-        img.write_bytes((args.out / "convergence.png").read_bytes())
-        print(f"wrote the table into {NOTES.relative_to(ROOT)} and {img.relative_to(ROOT)}")
+        for png in ("convergence.png", "code_budget.png", "learning.png"):
+            if (args.out / png).is_file():
+                (ROOT / "docs" / "img" / png).write_bytes((args.out / png).read_bytes())
+        measured = ROOT / "kbgrasp" / "evaluation" / "claims_measured.json"
+        measured.write_text(json.dumps(summary_for_report(result), indent=1) + "\n")
+        print(f"wrote the table into {NOTES.relative_to(ROOT)}, the plots into docs/img/, "
+              f"{measured.relative_to(ROOT)}")
     return 0
+
+
+def claims_table_partial(result: dict):
+    """The rows of the studies that ran, when the CPU-only part has not (no claims.json)."""
+    from kbgrasp.evaluation.claims import learning_claims, sweep_claims
+
+    return sweep_claims(result.get("budget_sweep")) + learning_claims(result.get("learning"))
 
 
 if __name__ == "__main__":

@@ -243,9 +243,13 @@ def claims_table(result: dict[str, Any], collected: str | None = None) -> list[C
             f"synthetic set, {last_r['updates']} updates: rebuilt branches {last_r['codes']} codes, fresh build "
             f"{last_r['fresh']}; warm re-runs (the reading before) {last_w['codes']} against {last_w['fresh']}",
             HOLDS if all(r["codes"] == r["fresh"] for r in u["rebuild"]) else DOES_NOT))
-    rows.append(Claim("V-B: updates from each execution improve the codebook",
-                      "not measured yet (issue 14 item 5: exploration and a held-out stream)", CANNOT_TELL))
+    rows += sweep_claims(result.get("budget_sweep"))
+    rows += learning_claims(result.get("learning"))
     v = result.get("delta_validation")
+    by_kb = result.get("delta_validation_by_kb")
+    if by_kb and len(by_kb) > 1:
+        v = {name: {"successes": sum(r[name]["successes"] for r in by_kb.values()),
+                    "trials": sum(r[name]["trials"] for r in by_kb.values())} for name in next(iter(by_kb.values()))}
     if v:
         from kbgrasp.evaluation.experiments import wilson_interval
 
@@ -257,13 +261,103 @@ def claims_table(result: dict[str, Any], collected: str | None = None) -> list[C
         la, ha = wilson_interval(ra["successes"], ra["trials"])
         lb, hb = wilson_interval(rb["successes"], rb["trials"])
         clear = ha < lb or hb < la
+        spread = ""
+        if by_kb and len(by_kb) > 1:
+            spread = " (pooled over " + ", ".join(
+                f"{kb}: " + " / ".join(f"{r[n]['successes']}/{r[n]['trials']}" for n in r) for kb, r in by_kb.items()) + ")"
         rows.append(Claim("VI-B: the delta pairs (which layer gets which), chosen by leave-one-knife-out on the six "
                           "training knives (build on five, replay with updates on the sixth)",
-                          "; ".join(parts) + (f": {best} is better" if clear else ": the intervals overlap"),
+                          "; ".join(parts) + spread + (f": {best} is better" if clear else ": the intervals overlap"),
                           f"{HOLDS} for {best}" if clear else CANNOT_TELL))
     else:
         rows.append(Claim("VI-B: the delta pairs of Section VI-B (which layer gets which is ambiguous)",
                           "not chosen by validation yet (issue 14 item 6: leave-one-knife-out)", CANNOT_TELL))
+    return rows
+
+
+def _pooled(points: Sequence[dict[str, Any]]) -> tuple[int, int, float, float]:
+    from kbgrasp.evaluation.experiments import wilson_interval
+
+    s, t = sum(p["successes"] for p in points), sum(p["trials"] for p in points)
+    low, high = wilson_interval(s, t)
+    return s, t, low, high
+
+
+def sweep_claims(sweep: dict[str, Any] | None) -> list[Claim]:
+    """Rows of the code-budget sweep (:mod:`kbgrasp.evaluation.budget_sweep`), pooled over its
+    knowledge bases: whether 36 codes keep the full set's success, and whether ours beats the
+    other ways of choosing as many codes."""
+    from kbgrasp.evaluation.budget_sweep import NEAREST, OURS, SWEEP_METHODS
+
+    claim_small = ("VI-B/VI-C: a codebook of a few representative grasps (the paper's 36) keeps the success "
+                   "of the full candidate set")
+    claim_best = ("IV: the dynamic network's codes beat other ways of choosing as many codes (k-means, "
+                  "k-medoids, a random subset), at 12 to 96 codes")
+    if not sweep:
+        return [Claim(claim_small, "the code-budget sweep was not run here (benchmarks/claims.py --studies sweep)",
+                      CANNOT_TELL), Claim(claim_best, "not run here (the same sweep)", CANNOT_TELL)]
+    kbs = sweep["knowledge_bases"]
+    pts = [p for r in kbs.values() for p in r["points"]]
+
+    def at(method: str, n: Any) -> list[dict[str, Any]]:
+        return [p for p in pts if p["method"] == method and p["requested"] == n]
+
+    full = at(NEAREST, "all")
+    fs, ft, fl, fh = _pooled(full)
+    ours36 = at(OURS, 36)
+    os_, ot, ol, oh = _pooled(ours36)
+    met = sum(p["met"] for p in ours36)
+    codes = sorted({p["codes"] for p in ours36})
+    small = (f"36 codes (met on {met}/{len(ours36)} knowledge bases; codes {codes}): ours {os_}/{ot} = "
+             f"{100 * os_ / max(ot, 1):.1f} % [{100 * ol:.1f}, {100 * oh:.1f}]; nearest raw candidate ({len(full)} KBs, "
+             f"all candidates) {fs}/{ft} = {100 * fs / max(ft, 1):.1f} % [{100 * fl:.1f}, {100 * fh:.1f}]")
+    # holds: ours at 36 within (or above) the full set's interval; does not: its whole interval below
+    verdict_small = DOES_NOT if oh < fl else HOLDS if os_ / max(ot, 1) >= fl else CANNOT_TELL
+    parts, wins, losses, o_above = [], 0, 0, []
+    for n in sorted({p["requested"] for p in pts if isinstance(p["requested"], int)}):
+        o = _pooled(at(OURS, n))
+        others = {m: _pooled(at(m, n)) for m in SWEEP_METHODS if m not in (OURS, NEAREST) and at(m, n)}
+        best = max(others, key=lambda m: others[m][0] / max(others[m][1], 1))
+        b = others[best]
+        o_above.append(o[0] / max(o[1], 1) > b[0] / max(b[1], 1))
+        if o[2] > b[3]:
+            wins += 1
+        elif o[3] < b[2]:
+            losses += 1
+        parts.append(f"{n}: ours {100 * o[0] / max(o[1], 1):.0f} % against {best} {100 * b[0] / max(b[1], 1):.0f} %")
+    verdict_best = (HOLDS if wins and not losses and wins >= len(parts) / 2
+                    else DOES_NOT if losses or not any(o_above) else CANNOT_TELL)
+    unmet = [f"{name} --codes {p['requested']} ({p['codes']} instead)" for name, r in kbs.items()
+             for p in r["points"] if p["method"] == OURS and not p["met"]]
+    best_line = ("pooled rates at each size: " + "; ".join(parts) + f"; ours clearly above the best other at {wins}, "
+                 f"clearly below at {losses} of {len(parts)} sizes (95 % Wilson, pooled over {len(kbs)} knowledge bases)"
+                 + (f"; budgets not met: {', '.join(unmet)}" if unmet else ""))
+    return [Claim(claim_small, small, verdict_small), Claim(claim_best, best_line, verdict_best)]
+
+
+def learning_claims(learning: dict[str, Any] | None) -> list[Claim]:
+    """One row per world of the learning study (:mod:`kbgrasp.evaluation.learning`)."""
+    from kbgrasp.evaluation.learning import FROZEN, NEAREST, OURS, learning_verdict
+
+    claim = "V-B: updates from each execution improve the codebook (learned on a stream, measured on held-out queries)"
+    if not learning:
+        return [Claim(claim, "the learning study was not run here (benchmarks/claims.py --studies learning)",
+                      CANNOT_TELL)]
+    rows = []
+    for world, per_kb in learning.items():
+        runs = list(per_kb.values())
+        v = learning_verdict(runs)
+        end = runs[0]["checkpoints"][-1]
+        nn = sum(r["planners"][NEAREST]["curve"][-1]["successes"] for r in runs)
+        nn0 = sum(r["planners"][NEAREST]["curve"][0]["successes"] for r in runs)
+        spread = ", ".join(f"{r['planners'][FROZEN]['curve'][-1]['successes']}->{r['planners'][OURS]['curve'][-1]['successes']}"
+                           for r in runs)
+        rows.append(Claim(f"{claim}, {world} world",
+                          f"{len(runs)} knowledge bases x {runs[0]['held_out']} held-out queries, after {end} stream "
+                          f"queries (exploration up to {runs[0]['max_attempts']} executions): ours as built "
+                          f"{v['before']}/{v['trials']} -> with updates {v['after']}/{v['trials']} (per KB {spread}; "
+                          f"gained {v['gained']}, lost {v['lost']}, sign test p = {v['p']:.2g}); nearest neighbour "
+                          f"appending {nn0} -> {nn}", v["verdict"]))
     return rows
 
 
