@@ -190,3 +190,16 @@ def test_sweep_claims_follow_the_numbers():
     small, best = sweep_claims(result(30, 71, 20))
     assert small.verdict == DOES_NOT and best.verdict == DOES_NOT
     assert json.dumps([small.measured, best.measured])
+
+
+def test_the_report_carries_the_benchmark_studies_without_replacing_its_own(tmp_path):
+    from kbgrasp.evaluation.claims import measured_elsewhere
+
+    path = tmp_path / "m.json"
+    assert measured_elsewhere({}, path) == []  # no file: nothing carried
+    path.write_text(json.dumps({"budget_sweep": {"knowledge_bases": {}}, "learning": {"field": {}},
+                                "delta_validation_by_kb": {"a": {}}}))
+    own = {"learning": {"paper": {"mine": 1}}, "delta_validation": {"x": 1}}
+    carried = measured_elsewhere(own, path)
+    assert carried == ["the code-budget sweep"]
+    assert own["learning"] == {"paper": {"mine": 1}} and "delta_validation_by_kb" not in own

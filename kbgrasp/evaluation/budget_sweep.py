@@ -230,7 +230,8 @@ def plot_sweep(results: Mapping[str, Mapping[str, Any]], path: Any) -> None:
                 by_n.setdefault(p["requested"], []).append(p)
                 jitter = 1 + 0.025 * (k - (len(names) - 1) / 2) + 0.012 * (m_i - 2)
                 x = p["codes"] * jitter
-                ax.errorbar([x], [100 * p["rate"]], yerr=[[100 * (p["rate"] - p["low"])], [100 * (p["high"] - p["rate"])]],
+                ax.errorbar([x], [100 * p["rate"]], yerr=[[max(0.0, 100 * (p["rate"] - p["low"]))],
+                                                            [max(0.0, 100 * (p["high"] - p["rate"]))]],
                             fmt="o" if p["met"] else "x", ms=3, color=colours[method], alpha=0.35, lw=0.8)
         xs, ys, lo, hi = [], [], [], []
         for n, ps in by_n.items():
@@ -242,8 +243,9 @@ def plot_sweep(results: Mapping[str, Mapping[str, Any]], path: Any) -> None:
             hi.append(100 * high)
         order = np.argsort(xs)
         xs, ys, lo, hi = (np.asarray(v)[order] for v in (xs, ys, lo, hi))
-        ax.plot(xs, ys, "-o" if len(xs) > 1 else "s", color=colours[method], label=method, ms=5)
-        ax.fill_between(xs, lo, hi, color=colours[method], alpha=0.12)
+        shift = 1 + 0.012 * (m_i - 2)
+        ax.errorbar(xs * shift, ys, yerr=[np.maximum(0, ys - lo), np.maximum(0, hi - ys)], fmt="-o" if len(xs) > 1
+                    else "s", color=colours[method], label=method, ms=5, capsize=3, lw=1.6)
     ax.set_xscale("log")
     ticks = sorted({int(round(p["codes"])) for r in results.values() for p in r["points"]} | set(SIZES))
     ax.set_xticks(ticks)

@@ -361,6 +361,30 @@ def learning_claims(learning: dict[str, Any] | None) -> list[Claim]:
     return rows
 
 
+MEASURED = Path(__file__).with_name("claims_measured.json")  # written by benchmarks/claims.py --write-notes
+CARRIED = {"budget_sweep": "the code-budget sweep", "learning": "the learning study",
+           "delta_validation_by_kb": "delta by leave-one-knife-out over several knowledge bases"}
+
+
+def measured_elsewhere(result: dict[str, Any], path: Path = MEASURED) -> list[str]:
+    """Put the simulated studies that ``result`` lacks into it, from ``path`` (the
+    benchmark's summary); returns what was carried (nothing if there is no file). A study
+    the run measured itself is never replaced."""
+    import json
+
+    if not path.is_file():
+        return []
+    measured = json.loads(path.read_text())
+    carried = []
+    for key, label in CARRIED.items():
+        if key in measured and key not in result:
+            if key == "delta_validation_by_kb" and result.get("delta_validation"):
+                continue  # this run validated the deltas itself
+            result[key] = measured[key]
+            carried.append(label)
+    return carried
+
+
 def render_claims(rows: Sequence[Claim]) -> str:
     """The claims as a Markdown table (claim | measured | verdict)."""
     lines = ["| claim | measured | verdict |", "|---|---|---|"]

@@ -248,9 +248,13 @@ def run_demo_claims(out: Path, dbs: dict[str, Path], size: DemoSize, workers: in
         result["delta_validation"] = leave_one_knife_out(table, size.validation_yaws, workers)
     result = jsonable(result)
     result["seconds"] = time.perf_counter() - t
+    from kbgrasp.evaluation.claims import measured_elsewhere
+
+    carried = measured_elsewhere(result)  # the simulated studies, from benchmarks/claims.py (no trial here)
     result["demo"] = {"size": size.name, "seeds": size.claims_seeds,
-                      "validation_yaws": list(size.validation_yaws),
-                      "not_run": ["the code-budget sweep (issue 14 item 2): no study in the library yet"]
+                      "validation_yaws": list(size.validation_yaws), "carried": carried,
+                      "not_run": ["the code-budget sweep and the learning study (issue 14 items 2, 5: "
+                                  "benchmarks/claims.py)"]
                       + ([] if size.validation_yaws else ["delta by leave-one-knife-out (--full)"])}
     write_json(out / "claims.json", result, "the claims", indent=1)
     return render_claims(claims_table(result))

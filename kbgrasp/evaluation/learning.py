@@ -258,7 +258,7 @@ def plot_learning(runs: dict[str, dict[str, dict[str, Any]]], path: Any) -> None
     colours = {OURS: "C0", NEAREST: "C1", FROZEN: "0.4"}
     for ax, world in zip(axes[0], worlds):
         per_kb = runs[world]
-        for name in (FROZEN, NEAREST, OURS):
+        for k, name in enumerate((FROZEN, NEAREST, OURS)):
             pooled: dict[int, list[int]] = {}
             for kb, r in per_kb.items():
                 xs = [c["seen"] for c in r["planners"][name]["curve"]]
@@ -269,10 +269,11 @@ def plot_learning(runs: dict[str, dict[str, dict[str, Any]]], path: Any) -> None
                     s[0] += c["successes"]
                     s[1] += c["trials"]
             xs = sorted(pooled)
-            ys = [100 * pooled[x][0] / pooled[x][1] for x in xs]
-            band = [wilson_interval(*pooled[x]) for x in xs]
-            ax.plot(xs, ys, "-o", color=colours[name], label=name, lw=2, ms=4)
-            ax.fill_between(xs, [100 * b[0] for b in band], [100 * b[1] for b in band], color=colours[name], alpha=0.12)
+            ys = np.array([100 * pooled[x][0] / pooled[x][1] for x in xs])
+            band = np.array([wilson_interval(*pooled[x]) for x in xs]) * 100
+            dx = 0.25 * (k - 1)
+            ax.errorbar(np.array(xs) + dx, ys, yerr=[np.maximum(0, ys - band[:, 0]), np.maximum(0, band[:, 1] - ys)],
+                        fmt="-o", color=colours[name], label=f"{name} (pooled, 95 % Wilson)", lw=2, ms=4, capsize=3)
         n_held = next(iter(per_kb.values()))["held_out"]
         ax.set_title(f"{world} world: {len(per_kb)} knowledge bases, {n_held} held-out queries each", fontsize=9)
         ax.set_xlabel("stream queries learned from (with exploration on failure)")

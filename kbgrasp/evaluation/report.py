@@ -437,6 +437,9 @@ def claims_section(out: Path, heading: str = "##") -> list[str]:
           (f"Measured in this run ({result.get('seconds', 0):.0f} s) on the knowledge base(s) above and the seeded "
            "synthetic sets: " + "; ".join(ran) + "."
            + (" Not run: " + "; ".join(demo["not_run"]) + "." if demo.get("not_run") else "")
+           + (f" The rows of {', '.join(demo['carried'])} are not this run's: they are the measurements of "
+              "`benchmarks/claims.py` over several knowledge bases (kbgrasp/evaluation/claims_measured.json, "
+              "docs/paper-notes.md)." if demo.get("carried") else "")
            + " `claims/claims.json` holds the measurements; docs/paper-notes.md explains each reading."), "",
           render_claims(claims_table(result)), ""]
     if (out / "claims" / "convergence.png").is_file():
