@@ -156,6 +156,8 @@ def run_learning_study(args, cache, executor) -> None:
     (args.out / "learning").mkdir(exist_ok=True)
     scale = 2 if args.full else 1
     for world, dbs in (("paper", args.db), ("field", args.field_db)):
+        if world not in args.worlds:
+            continue
         for db in dbs:
             seed, table, codebook = load_built(db)
             make = paper_sets if world == "paper" else field_sets
@@ -231,6 +233,7 @@ def main(argv=None) -> int:  # noqa: C901 (one script, read top to bottom)
     ap.add_argument("--sweep-sizes", metavar="N,...", help="sweep: the code counts (default 12,24,36,48,96,all)")
     ap.add_argument("--stream", type=int, default=24, help="learning: stream placements (x 2 tasks)")
     ap.add_argument("--held-out", type=int, default=24, help="learning: held-out placements (x 2 tasks)")
+    ap.add_argument("--worlds", default="paper,field", help="learning: the worlds (paper: every --db, field: every --field-db)")
     ap.add_argument("--points", type=int, default=3, help="learning: points along the stream, 0 and the end included")
     ap.add_argument("--max-attempts", type=int, default=3, help="learning: executions a stream query at most")
     ap.add_argument("--validation-json", type=Path, metavar="FILE",
@@ -256,6 +259,12 @@ def main(argv=None) -> int:  # noqa: C901 (one script, read top to bottom)
     if not args.field_db:
         args.field_db = sorted(args.kb_dir.glob("field_s*.sqlite")) if "collect" not in studies else \
             [args.kb_dir / f"field_s{s}.sqlite" for s in args.kb_seeds if args.field_placements]
+    import signal
+
+    def stop(signum, frame):  # a timeout's SIGTERM: keep what ran (the trial cache, the cost line)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
     cost = Cost.start()
     cache = TrialCache(args.out / "trials.jsonl")
     if cache.discarded:
@@ -332,7 +341,10 @@ def main(argv=None) -> int:  # noqa: C901 (one script, read top to bottom)
         for line in unmet(sw):
             print("  not met: " + line)
     if "learning" in result:
+        from kbgrasp.evaluation.learning import learning_table
+
         plot_learning(result["learning"], args.out / "learning.png")
+        print("\n" + learning_table(result["learning"]))
     table = render_claims(claims_table(jsonable(result))) if "thirty_six" in result else \
         render_claims([r for r in claims_table_partial(result)])
     print("\n" + table)

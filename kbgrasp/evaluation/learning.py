@@ -283,3 +283,31 @@ def plot_learning(runs: dict[str, dict[str, dict[str, Any]]], path: Any) -> None
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def learning_table(runs: dict[str, dict[str, dict[str, Any]]]) -> str:
+    """Markdown: per world and planner, the held-out successes at each point, per knowledge
+    base and pooled (95 % Wilson); then the stream's own successes and executions."""
+    lines = []
+    for world, per_kb in runs.items():
+        names = list(per_kb)
+        marks = next(iter(per_kb.values()))["checkpoints"]
+        lines += [f"**{world} world** ({', '.join(names)}; {next(iter(per_kb.values()))['held_out']} held-out "
+                  f"queries each; the stream's own successes / executions in the last column)", "",
+                  "| planner | " + " | ".join(f"after {m}" for m in marks) + " | stream |",
+                  "|---|" + "---:|" * (len(marks) + 1)]
+        for name in (FROZEN, NEAREST, OURS):
+            cells = []
+            for k in range(len(marks)):
+                per = [r["planners"][name]["curve"][k] for r in per_kb.values()]
+                s, t = sum(c["successes"] for c in per), sum(c["trials"] for c in per)
+                low, high = wilson_interval(s, t)
+                cells.append(f"{' + '.join(str(c['successes']) for c in per)} = {s}/{t} = {100 * s / t:.0f} % "
+                             f"[{100 * low:.0f}, {100 * high:.0f}]")
+            ps = [r["planners"][name] for r in per_kb.values()]
+            stream = "-" if name == FROZEN else (f"{sum(p['stream_successes'] for p in ps)}/"
+                                                 f"{sum(r['stream'] for r in per_kb.values())} "
+                                                 f"({sum(p['stream_executions'] for p in ps)} executions)")
+            lines.append(f"| {name} | " + " | ".join(cells) + f" | {stream} |")
+        lines.append("")
+    return "\n".join(lines)
