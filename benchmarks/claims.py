@@ -205,6 +205,7 @@ def summary_for_report(result: dict) -> dict:
             for p in r["planners"].values():
                 for c in p["curve"]:
                     c.pop("outcomes", None)
+                    c.pop("grasps", None)
     if "costs" in keep:
         keep["costs"] = {k: v for k, v in keep["costs"].items() if k != "runs"}
     return keep

@@ -23,6 +23,7 @@ a held-out query whose chosen grasp did not change since the last point is not s
 
 from __future__ import annotations
 
+import hashlib
 import math
 import warnings
 from collections.abc import Sequence
@@ -180,7 +181,8 @@ def held_out_rate(planner: Any, held: Sequence[Query], cache: TrialCache, execut
     wins = sum(o.success for o in outcomes)
     low, high = wilson_interval(wins, len(held))
     return {"successes": wins, "trials": len(held), "rate": wins / len(held), "low": low, "high": high,
-            "ran": cache.stats.executed - before, "outcomes": [bool(o.success) for o in outcomes]}
+            "ran": cache.stats.executed - before, "outcomes": [bool(o.success) for o in outcomes],
+            "grasps": [hashlib.sha256(g.tobytes()).hexdigest()[:12] for _, g in jobs]}
 
 
 def _copy(codebook: Codebook) -> Codebook:
@@ -212,7 +214,9 @@ def run_learning(codebook: Codebook, table: Any, stream: Sequence[Query], held: 
                     stream_rows.append({"success": bool(t.result.success), "executions": max(1, len(t.tried)),
                                         "first_try": bool(t.result.success) and len(t.tried) <= 1})
                 size = planner.codebook_.n_codes
-                curve.append({"seen": b, "size": size, **held_out_rate(planner, held, cache, executor)})
+                point = held_out_rate(planner, held, cache, executor)
+                point["changed"] = sum(g != g0 for g, g0 in zip(point["grasps"], base["grasps"]))
+                curve.append({"seen": b, "size": size, **point})
             out["planners"][name] = {
                 "curve": curve, "stream_successes": sum(r["success"] for r in stream_rows),
                 "stream_first_try": sum(r["first_try"] for r in stream_rows),
@@ -304,6 +308,9 @@ def learning_table(runs: dict[str, dict[str, dict[str, Any]]]) -> str:
                 low, high = wilson_interval(s, t)
                 cells.append(f"{' + '.join(str(c['successes']) for c in per)} = {s}/{t} = {100 * s / t:.0f} % "
                              f"[{100 * low:.0f}, {100 * high:.0f}]")
+            if name != FROZEN:
+                last = [r["planners"][name]["curve"][-1] for r in per_kb.values()]
+                cells[-1] += f" ({sum(c.get('changed', 0) for c in last)} with another G than as built)"
             ps = [r["planners"][name] for r in per_kb.values()]
             stream = "-" if name == FROZEN else (f"{sum(p['stream_successes'] for p in ps)}/"
                                                  f"{sum(r['stream'] for r in per_kb.values())} "
