@@ -43,6 +43,8 @@ import time
 from collections import Counter, defaultdict
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -145,24 +147,39 @@ def profile_parts(seed: int, yaws: list[float]) -> dict:
     saved = [(obj, attr, getattr(obj, attr)) for obj, attr, _ in patches]
     for obj, attr, name in patches:
         setattr(obj, attr, timer.wrap(name, getattr(obj, attr)))
+    from kbgrasp.robot.yardstick import bare_arm_steps_per_second
+
     slots = [Slot(PRESETS[k], y, t) for k in TRAINING_KNIVES for y in yaws for t in Task]
     step = wall_trials = 0.0
     attempts = 0
-    start = time.perf_counter()
+    # The yardstick is measured again before every slot (best of 2 short runs, kept out of the
+    # parts' times) and each slot's wall time is costed at the rate measured next to it: the
+    # machine's speed drifts during a run (turbo, other load), and a yardstick taken once
+    # at the start misprices everything after it.
+    costed = yardstick_s = 0.0
+    rates = []
+    total = 0.0
     try:
         for slot in slots:
+            t0 = time.perf_counter()
+            rates.append(bare_arm_steps_per_second(repeats=2))
+            yardstick_s += time.perf_counter() - t0
+            t0 = time.perf_counter()
             outcome = collect_slot(slot, seed)
+            wall = time.perf_counter() - t0
+            total += wall
+            costed += wall * rates[-1]
             attempts += len(outcome.attempts)
             step += sum(a.result.step_time for a in outcome.attempts)
             wall_trials += sum(a.result.wall_time for a in outcome.attempts)
     finally:
         for obj, attr, fn in saved:
             setattr(obj, attr, fn)
-    total = time.perf_counter() - start
     parts = {"mj_step": step, **timer.seconds}
     parts["rest: Python per-step work (controller, contacts, faults, protocol)"] = total - sum(parts.values())
     return {"slots": len(slots), "attempts": attempts, "total_s": total, "trial_wall_s": wall_trials,
-            "parts_s": parts, "calls": dict(timer.calls)}
+            "parts_s": parts, "calls": dict(timer.calls), "attempt_bare_steps_interleaved": costed / attempts,
+            "yardstick_per_slot": {"min": min(rates), "median": float(np.median(rates)), "max": max(rates)}}
 
 
 def cprofile_slot(seed: int) -> str:
@@ -304,6 +321,11 @@ def main() -> int:
               + (f"  ({calls} calls)" if calls else ""))
     print(f"  total {p['total_s']:.2f} s for {p['slots']} slots / {p['attempts']} attempts "
           f"({p['total_s'] / p['slots']:.3f} s per slot)")
+    y = p["yardstick_per_slot"]
+    print(f"  an attempt costs {p['attempt_bare_steps_interleaved']:,.0f} bare-arm steps, each slot costed at the "
+          f"yardstick measured just before it (bare arm {y['min']:,.0f} / {y['median']:,.0f} / {y['max']:,.0f} "
+          f"steps/s min / median / max over the slots); target <= {TARGET_ATTEMPT_BARE_STEPS:,}: "
+          f"{'met' if p['attempt_bare_steps_interleaved'] <= TARGET_ATTEMPT_BARE_STEPS else 'NOT met'}")
     text = cprofile_slot(args.seed)
     report["cprofile"] = text
     print("\ncProfile, train-3 at yaw 50, both tasks (cProfile inflates Python-side costs):")

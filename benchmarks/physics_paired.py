@@ -4,6 +4,11 @@ keep the grasp evidence?
     MUJOCO_GL=egl .venv/bin/python benchmarks/physics_paired.py                 # reference vs defaults
     .venv/bin/python benchmarks/physics_paired.py --b '{"noslip_wrap": 0}'     # any Physics fields (JSON)
     .venv/bin/python benchmarks/physics_paired.py --quick                       # 1/6 of the slots
+    .venv/bin/python benchmarks/physics_paired.py --against OLD.json            # A = an earlier commit's rows
+
+``--against FILE`` takes setting A's rows from a ``--json`` file written on an earlier commit
+(its setting B's rows): the paired comparison of a change to the code rather than to the
+``Physics`` fields (issue 10's timestep, control period, IK and sensor changes were checked so).
 
 Runs, under setting A (default: the reference, NoSlip 3 in every stage) and setting B
 (default: the scene's defaults, ``kbgrasp.sim.scene.DEFAULT_PHYSICS``):
@@ -36,7 +41,7 @@ from yardstick import bare_arm_steps_per_second, describe  # noqa: E402
 
 KNIVES = ("train-1", "train-2", "train-3", "train-4", "train-5", "train-6")
 TASK_KNIVES = ("train-1", "train-3", "train-4", "train-6")
-REFERENCE = {"noslip_iterations": 3, "noslip_wrap": 3, "noslip_unheld": 3}
+REFERENCE = {"timestep": 0.002, "noslip_iterations": 3, "noslip_wrap": 3, "noslip_unheld": 3}  # before issue 10
 
 
 def _smoke_job(job: tuple[str, float, dict]) -> list[dict]:
@@ -108,17 +113,33 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--quick", action="store_true", help="every 6th yaw only")
     ap.add_argument("--json", type=Path, help="write every row here")
+    ap.add_argument("--against", type=Path, metavar="FILE",
+                    help="setting A = the B rows of FILE (a --json file written on an earlier commit); A is not run")
+    ap.add_argument("--rows", type=Path, metavar="FILE",
+                    help="with --against: setting B = the B rows of FILE too (compare two saved runs, run nothing)")
     args = ap.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
     from kbgrasp.sim.scene import Physics
 
     settings = {"A": json.loads(args.a), "B": json.loads(args.b)}
-    for name, fields in settings.items():
-        print(f"setting {name}: {Physics(**fields)}")
+    against = json.loads(args.against.read_text()) if args.against else None
+    if against is not None:
+        settings["A"] = {"rows of": str(args.against), "commit": against.get("commit", "?")}
+        print(f"setting A: the B rows of {args.against} (commit {against.get('commit', '?')})")
+        print(f"setting B: {Physics(**settings['B'])}")
+    else:
+        for name, fields in settings.items():
+            print(f"setting {name}: {Physics(**fields)}")
     bare = bare_arm_steps_per_second()
     print(describe(bare))
     results = {}
     for name, fields in settings.items():
+        saved = against if name == "A" else (json.loads(args.rows.read_text()) if args.rows else None)
+        if against is not None and saved is not None:
+            results[name] = saved["B"]
+            print(f"setting {name}: {len(saved['B'])} grasps from a saved run (commit {saved.get('commit', '?')})")
+            print("\n".join(summary(saved["B"], bare)) + "\n  (wall times: that run's machine and load)")
+            continue
         rows, wall = run(fields, args.workers, args.quick)
         results[name] = rows
         print(f"setting {name}: {len(rows)} grasps in {wall:.0f} s on {args.workers} workers")
@@ -127,8 +148,9 @@ def main() -> int:
     print(describe(bare_after) + " (after)")
     key = lambda r: (r["kind"], r["knife"], r["yaw"], r["task"])  # noqa: E731
     b_by_key = {key(r): r for r in results["B"]}
-    flips = [(a, b_by_key[key(a)]) for a in results["A"] if a["success"] != b_by_key[key(a)]["success"]]
-    n = len(results["A"])
+    paired = [a for a in results["A"] if key(a) in b_by_key]  # all of them unless A came from a fuller run
+    flips = [(a, b_by_key[key(a)]) for a in paired if a["success"] != b_by_key[key(a)]["success"]]
+    n = len(paired)
     print(f"flipped outcomes: {len(flips)}/{n} ({100 * len(flips) / n:.1f} %)")
     for a, b in flips:
         print(f"  {a['kind']:<5} {a['knife']} yaw {a['yaw']:5.0f} {a['task']:<9} A {'pass' if a['success'] else a['stage']:<8} "
@@ -136,8 +158,9 @@ def main() -> int:
     by_knife = Counter(a["knife"] for a, _ in flips)
     by_band = Counter(int(a["yaw"] // 90) * 90 for a, _ in flips)
     print(f"flips by knife: {dict(by_knife)}; by yaw band (deg): {dict(by_band)}")
-    cost = {name: sum(r["wall"] for r in rows) for name, rows in results.items()}
-    print(f"cost B / A: {cost['B'] / cost['A']:.2f} (sum of grasp wall times)")
+    cost = {name: sum(r["wall"] for r in rows if key(r) in b_by_key) for name, rows in results.items()}
+    print(f"cost B / A: {cost['B'] / cost['A']:.2f} (sum of grasp wall times"
+          + (", A's from its own run: compare in bare-arm steps above)" if against is not None else ")"))
     if args.json:
         args.json.write_text(json.dumps({"settings": settings, "bare_steps_per_s": [bare, bare_after], **results}))
     return 0

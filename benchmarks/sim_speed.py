@@ -15,6 +15,11 @@ measured in this run), so the figures compare across machines:
   (NoSlip 3 in every stage, the settings before issue 10).
 
 Targets (issue 10): the tool-use hold >= 0.20x the bare arm, the delivery hold >= 0.5x.
+Those ratios are per physics step. The scene steps 4 ms (the bare arm's file, the
+yardstick, keeps its 2 ms), so a scene step covers twice the simulated time: the column
+``per sim s`` gives the ratio per simulated second (steps/s x timestep / the bare arm's
+steps/s x 2 ms), which is what a trial's cost follows. Both are printed; neither is folded
+into the other.
 """
 
 from __future__ import annotations
@@ -40,8 +45,9 @@ from kbgrasp.tasks import Task  # noqa: E402
 
 STEPS = 1000
 REPEATS = 5
-REFERENCE = Physics(noslip_iterations=3, noslip_wrap=3, noslip_unheld=3)
+REFERENCE = Physics(timestep=0.002, noslip_iterations=3, noslip_wrap=3, noslip_unheld=3)  # before issue 10
 TARGETS = {Task.DELIVERY: 0.5, Task.TOOL_USE: 0.20}
+BARE_ARM_TIMESTEP = 0.002  # [s] models/wam.xml's (pinned by the yardstick's hash)
 
 
 def steps_per_second(model: mujoco.MjModel, data: mujoco.MjData) -> float:
@@ -54,6 +60,11 @@ def steps_per_second(model: mujoco.MjModel, data: mujoco.MjData) -> float:
         mujoco.mj_step(model, data, nstep=STEPS)
         best = max(best, STEPS / (time.perf_counter() - t0))
     return best
+
+
+def per_sim_second(rate: float, model: mujoco.MjModel) -> float:
+    """``rate`` [steps/s] of ``model`` as bare-arm steps/s of the same simulated time."""
+    return rate * model.opt.timestep / BARE_ARM_TIMESTEP
 
 
 def held_state(physics: Physics, task: Task) -> tuple[mujoco.MjModel, mujoco.MjData, int]:
@@ -69,21 +80,22 @@ def held_state(physics: Physics, task: Task) -> tuple[mujoco.MjModel, mujoco.MjD
 def main() -> None:
     base = bare_arm_steps_per_second()
     print(describe(base))
-    print(f"{'state':<58} {'steps/s':>10} {'ratio':>7} {'contacts':>9} {'NoSlip':>7}")
+    print(f"{'state':<58} {'steps/s':>10} {'ratio':>7} {'per sim s':>9} {'contacts':>9} {'NoSlip':>7}")
     scene = build_scene(Placement(PRESETS["train-3"], 40.0))
     data = scene.new_data()
     scene.model.opt.noslip_iterations = DEFAULT_PHYSICS.noslip_for("reach")
     mujoco.mj_step(scene.model, data, nstep=100)
     rate = steps_per_second(scene.model, data)
     print(f"{'knife standing in the foam (reach, approach, close)':<58} {rate:>10.0f} {rate / base:>7.2f} "
-          f"{data.ncon:>9} {scene.model.opt.noslip_iterations:>7}")
+          f"{per_sim_second(rate, scene.model) / base:>9.2f} {data.ncon:>9} {scene.model.opt.noslip_iterations:>7}")
     for task in Task:
         for name, physics in (("defaults", DEFAULT_PHYSICS), ("reference", REFERENCE)):
             model, held, ncon = held_state(physics, task)
             rate = steps_per_second(model, held)
             label = f"knife held, {task.value} ({GRIPS[task]}), {name}"
             target = f"  target >= {TARGETS[task]:.2f}" if name == "defaults" else ""
-            print(f"{label:<58} {rate:>10.0f} {rate / base:>7.2f} {ncon:>9} {model.opt.noslip_iterations:>7}{target}")
+            print(f"{label:<58} {rate:>10.0f} {rate / base:>7.2f} {per_sim_second(rate, model) / base:>9.2f} "
+                  f"{ncon:>9} {model.opt.noslip_iterations:>7}{target}")
     after = bare_arm_steps_per_second()
     print(describe(after) + " (again, after: the spread is the run's noise)")
 

@@ -2,7 +2,7 @@
 <mujoco model="kbgrasp_knife_scene">
   <compiler angle="radian"/>
 
-  <option impratio="10" noslip_tolerance="1e-05" integrator="implicitfast" cone="elliptic" noslip_iterations="3"/>
+  <option timestep="0.004" impratio="10" noslip_tolerance="1e-05" integrator="implicitfast" cone="elliptic" noslip_iterations="6"/>
 
   <size nkey="2"/>
 
@@ -230,6 +230,7 @@
     </body>
     <body name="board" pos="0.80628 0 0.129">
       <geom name="board" size="0.09428 0.06 0.01" type="box" contype="0" conaffinity="0" priority="1" friction="0.4" rgba="0.76 0.6 0.42 1"/>
+      <site name="board_touch" size="0.09928 0.065 0.015" type="box" group="5" rgba="0 0 0 0"/>
     </body>
     <frame pos="0.73256 0 0.071">
       <body name="knife/knife">
@@ -305,6 +306,7 @@
     <jointactuatorfrc joint="hand/f1_outer" name="hand/f1_strain"/>
     <jointactuatorfrc joint="hand/f2_outer" name="hand/f2_strain"/>
     <jointactuatorfrc joint="hand/f3_outer" name="hand/f3_strain"/>
+    <touch site="board_touch" name="board_touch"/>
   </sensor>
 
   <keyframe>

@@ -37,8 +37,9 @@ def test_entering_a_stage_sets_the_models_noslip():
 
 
 def test_default_physics_is_what_the_models_readme_states():
+    assert DEFAULT_PHYSICS.timestep == 0.004
     assert (DEFAULT_PHYSICS.noslip_for("lift", "pinch"), DEFAULT_PHYSICS.noslip_for("lift", "wrap"),
-            DEFAULT_PHYSICS.noslip_for("reach")) == (3, 0, 0)
+            DEFAULT_PHYSICS.noslip_for("reach")) == (6, 0, 0)
 
 
 def test_the_yardstick_refuses_a_changed_arm(tmp_path, monkeypatch):

@@ -213,7 +213,7 @@ def test_evaluate_runs_every_part_and_leaves_the_knowledge_base_unchanged(tiny_k
     groups = result["groups"]
     assert list(groups["comparison"]) == [*evaluation.METHODS, *evaluation.ABLATIONS, EXAMPLE_PLANNER]
     assert set(groups["robustness"]) == {"nominal", "perception noise", "friction x0.8", "friction x1.2",
-                                         "timestep 1 ms"}
+                                         "timestep 2 ms"}
     for group in groups.values():
         for s in group.values():
             assert s["trials"] >= 1 and s["low"] <= (s["rate"] or 0) <= s["high"]

@@ -62,3 +62,28 @@ def test_board_force_ignores_the_hand_touching_the_board():
     force, parts = sim.board_force()
     assert force == 0.0 and parts == set()
     scene.set_board_collision(False)
+
+
+def test_the_board_touch_sensor_reads_what_the_contact_scan_sums():
+    """The stroke samples the board's force from its touch sensor every step; with only the
+    knife on the board that is the scan of the contact list, to the last bit."""
+    from kbgrasp.sim.execution import Simulation
+
+    scene = build_scene(Placement(PRESETS["train-3"], 0.0))
+    sim = Simulation(scene, grip="wrap")
+    grasp = scripted_grasp(scene.pose, Task.TOOL_USE)
+    from kbgrasp.sim.execution import _reach_and_grasp
+
+    _reach_and_grasp(sim, grasp, 0.08)
+    sim.set_reference()
+    protocols.lift_out(sim, protocols.CUT_LIFT)
+    scene.set_board_collision(True)
+    pressed = []
+    for _ in range(40):  # lower the held knife onto the board and lean on it
+        sim.nudge_palm(np.array([0.0, 0.0, -0.002]))
+        pressed += sim.run_sampled(sim.control_dt, lambda: (sim.board_force_total(), sim.board_force()[0]))
+    scene.set_board_collision(False)
+    touching = [(a, b) for a, b in pressed if b > 0.0]
+    assert len(touching) > 20, "the edge never reached the board"
+    assert all(a == b for a, b in pressed)
+    assert not sim.hand_touches_board()

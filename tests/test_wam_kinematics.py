@@ -136,3 +136,16 @@ def test_mujoco_import_of_urdf_matches_mjcf(mjcf, configs):
         assert b.mass[0] == pytest.approx(a.mass[0], rel=1e-9)
         np.testing.assert_allclose(b.ipos, a.ipos, atol=1e-9)
         np.testing.assert_allclose(np.sort(b.inertia), np.sort(a.inertia), rtol=1e-6)
+
+
+def test_ik_gives_up_early_on_an_unreachable_target():
+    """A target out of reach stalls against the joint limits; the solve stops there (issue 10:
+    the iterations left would only repeat the error) and says it failed."""
+    from kbgrasp.robot.spec import arm_qpos_adr
+    from kbgrasp.sim.ik import PalmIK
+
+    ik = PalmIK()
+    home = ik.model.key_qpos[ik.model.key("home").id][arm_qpos_adr(ik.model)]
+    result = ik.solve(np.array([2.0, 0.0, 0.3]), np.array([0.0, 1.0, 0.0, 0.0]), home)
+    assert not result.success
+    assert result.iterations < ik.max_iterations

@@ -31,7 +31,7 @@ class Sizes:
     dims_noise_cm: float = 0.5
     yaw_noise_deg: float = 5.0
     frictions: tuple[float, ...] = (0.8, 1.2)
-    timestep: float = 0.001  # [s], half the default
+    timestep: float = 0.002  # [s], half the default (kbgrasp.sim.scene.Physics: 4 ms)
     curve_block: int = 24  # trials per learning-curve block
     curve_orders: int = 3  # seeded random orders of the learning curve
     field_placements: int = 36  # held-out placements per comparison knife in the field world (each x tasks)

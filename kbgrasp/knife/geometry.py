@@ -23,6 +23,8 @@ steel for blade and bolster, polymer for the handle.
 
 from __future__ import annotations
 
+import functools
+
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -260,6 +262,10 @@ def check_shape_seed(shape_seed: object) -> int:
 def build_knife(dims: KnifeDims, family: str = "paper", shape_seed: int = 0) -> KnifeGeometry:
     """Build the knife for a bounding box: mesh, mass properties and collision pieces.
 
+    The same (dims, family, seed) give the same knife, so it is built once per process and
+    shared (the mesh booleans cost about a third of a scene build): treat the result as
+    read-only.
+
     ``family`` and ``shape_seed`` choose a shape within the box: "paper" is the one shape
     scaled to its box, whatever the seed; the families of :mod:`kbgrasp.knife.families`
     draw their proportions from the seed (same family, dims and seed: the same knife).
@@ -268,7 +274,11 @@ def build_knife(dims: KnifeDims, family: str = "paper", shape_seed: int = 0) -> 
         ValueError: an unknown family, dims the family cannot have, or a shape seed that is
             not a non-negative integer.
     """
-    check_shape_seed(shape_seed)
+    return _build_knife(dims, family, check_shape_seed(shape_seed))
+
+
+@functools.lru_cache(maxsize=64)
+def _build_knife(dims: KnifeDims, family: str, shape_seed: int) -> KnifeGeometry:
     if family != "paper":
         from kbgrasp.knife.families import family_shape
         from kbgrasp.knife.shaped import build_shaped

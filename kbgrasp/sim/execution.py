@@ -27,9 +27,9 @@ from kbgrasp.robot.hand import BarrettHandController, FingerState
 from kbgrasp.sim.ik import PalmIK
 from kbgrasp.sim.motion import JointPath, PathError, straight_path
 from kbgrasp.robot.spec import HAND_PREFIX, PALM_SITE, arm_actuator_ids, arm_qpos_adr
-from kbgrasp.sim.scene import BOARD_GEOM, KNIFE_BODY, Scene
+from kbgrasp.sim.scene import BOARD_GEOM, BOARD_TOUCH, KNIFE_BODY, Scene
 
-CONTROL_STEPS = 10  # physics steps per arm control update (20 ms at 2 ms)
+CONTROL_PERIOD = 0.02  # [s] one arm control update (and fault check, log sample): 5 physics steps at 4 ms
 SETTLE_TIME = 0.2  # [s] at the pre-grasp pose
 APPROACH_TIME = 0.8  # [s]
 CLOSE_TIMEOUT = 2.0  # [s]
@@ -108,9 +108,11 @@ class Simulation:
         self._knife_geom_mask[list(self._part_of)] = True
         self._board_mask = np.zeros(self.model.ngeom, dtype=bool)
         self._board_mask[self._board] = True
+        self._board_touch = int(self.model.sensor(BOARD_TOUCH).adr[0])
         self._wrench = np.zeros(6)
         self._fault_warnings = np.array([int(w) for w in FAULT_WARNINGS])
         self._elliptic = self.model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        self.control_steps = max(1, int(round(CONTROL_PERIOD / self.model.opt.timestep)))
 
     @property
     def stage(self) -> str:
@@ -134,21 +136,20 @@ class Simulation:
 
         ``every_chunk(t)`` is called after each control chunk with the time since start.
         """
-        dt = self.model.opt.timestep
-        chunks = max(1, int(round(duration / (dt * CONTROL_STEPS))))
-        for k in range(chunks):
+        period = self.control_dt
+        for k in range(max(1, int(round(duration / period)))):
             if path is not None:
-                self.data.ctrl[self._arm_act] = path.at((k + 1) * CONTROL_STEPS * dt)
-            self._step(CONTROL_STEPS)
+                self.data.ctrl[self._arm_act] = path.at((k + 1) * period)
+            self._step(self.control_steps)
             self._check_faults()
             self._record()
             if every_chunk is not None:
-                every_chunk((k + 1) * CONTROL_STEPS * dt)
+                every_chunk((k + 1) * period)
 
     @property
     def control_dt(self) -> float:
         """[s] one control update."""
-        return CONTROL_STEPS * self.model.opt.timestep
+        return self.control_steps * self.model.opt.timestep
 
     def run_sampled(self, duration: float, sample) -> list[float]:
         """Step ``duration`` [s] one physics step at a time, returning ``sample()`` after each."""
@@ -156,7 +157,7 @@ class Simulation:
         for k in range(max(1, int(round(duration / self.model.opt.timestep)))):
             self._step(1)
             values.append(sample())
-            if (k + 1) % CONTROL_STEPS == 0:
+            if (k + 1) % self.control_steps == 0:
                 self._check_faults()
                 self._record()
         return values
@@ -187,7 +188,7 @@ class Simulation:
             for i, state in enumerate(hand.states().values()):
                 if state is FingerState.COUPLED:
                     speeds[i].append(float(data.qvel[inner_dofs[i]]))
-            if k % CONTROL_STEPS == 0:
+            if k % self.control_steps == 0:
                 self._check_faults()
                 self._record()
         if hand.closing:
@@ -311,7 +312,10 @@ class Simulation:
         return total, parts
 
     def board_force_total(self) -> float:
-        return self.board_force()[0]
+        """[N] the normal force of every contact on the board, read from its touch sensor: what
+        :meth:`board_force` sums when only the knife touches the board (the stroke fails
+        at the next control update when anything else does)."""
+        return float(self.data.sensordata[self._board_touch])
 
     def hand_touches_board(self) -> bool:
         found = self._contacts_with(self._board_mask)

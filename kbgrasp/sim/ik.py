@@ -24,6 +24,8 @@ POSITION_TOL = 5e-4  # [m]
 ORIENTATION_TOL = 5e-3  # [rad]
 LIMIT_MARGIN = 0.02  # [rad] solutions stay this far inside the joint ranges
 _DT = 0.05  # [s] pseudo time step of the differential IK iterations
+STALL_WINDOW = 10  # iterations: a solve whose error fell by less than STALL_FRACTION over this many stops
+STALL_FRACTION = 1e-3
 GOOD_MARGIN = 0.3  # [rad] solve_best stops at the first solution this far inside every limit
 _WRIST_SEEDS = ((0.0, 0.0), (0.0, 1.57), (0.0, -1.57), (1.0, 0.0), (-1.0, 0.0), (0.0, 2.9), (0.0, -2.9),
                 (-1.57, 1.57), (-1.57, -1.57))
@@ -77,12 +79,18 @@ class PalmIK:
         self._posture.set_target(q)
         target = mink.SE3.from_rotation_and_translation(mink.SO3(np.asarray(quat, float)), np.asarray(pos, float))
         self._task.set_target(target)
+        history: list[float] = []  # position error + orientation error x 0.1 m/rad, per iteration
         for iteration in range(1, self.max_iterations + 1):
             velocity = mink.solve_ik(cfg, [self._task, self._posture], _DT, "daqp", damping=1e-3, limits=self._limits)
             cfg.integrate_inplace(velocity, _DT)
             error = self._task.compute_error(cfg)
             pos_err, rot_err = float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:]))
             if pos_err <= POSITION_TOL * 0.2 and rot_err <= ORIENTATION_TOL * 0.2:
+                break
+            # Stuck (a joint limit in the way, or converged as far as the damping lets it):
+            # the iterations left would only repeat this error (models/README.md, "Inverse kinematics").
+            history.append(pos_err + 0.1 * rot_err)
+            if len(history) > STALL_WINDOW and history[-STALL_WINDOW - 1] - history[-1] <= STALL_FRACTION * history[-STALL_WINDOW - 1]:
                 break
         return IKResult(cfg.q[self._arm].copy(), pos_err, rot_err, iteration)
 

@@ -142,8 +142,8 @@ HELD_STAGES = frozenset({"lift", "hold", "carry", "handover", "stroke"})
 class Physics:
     """The simulator's settings, apart from what is placed (models/README.md says why)."""
 
-    timestep: float = 0.002  # [s]
-    noslip_iterations: int = 3  # while a pinch holds the knife (HELD_STAGES, the blade between fingertips)
+    timestep: float = 0.004  # [s]
+    noslip_iterations: int = 6  # while a pinch holds the knife (HELD_STAGES, the blade between fingertips); 3 at 2 ms
     impratio: float = 10.0
     friction_scale: float = 1.0  # scales every friction coefficient (robustness studies)
     # While a wrap holds the knife (the handle in the hand) and before the lift (reach,
@@ -309,9 +309,19 @@ def board_frame(pose: KnifePose) -> BoardFrame:
     return BoardFrame(centre, pose.quat, (0.5 * (x1 - x0), BOARD_HALF[1], BOARD_HALF[2]), np.zeros(3))
 
 
-def _add_board(world: mujoco.MjsBody, pose: KnifePose) -> mujoco.MjsGeom:
+BOARD_TOUCH = "board_touch"  # touch sensor: the normal force of every contact on the board [N]
+BOARD_TOUCH_MARGIN = 0.005  # [m] the sensor's zone reaches this far past the board's faces
+
+
+def _add_board(spec: mujoco.MjSpec, pose: KnifePose) -> mujoco.MjsGeom:
     frame = board_frame(pose)
-    board = world.add_body(name="board", pos=frame.centre, quat=frame.quat)
+    board = spec.worldbody.add_body(name="board", pos=frame.centre, quat=frame.quat)
+    # A touch sensor reads in C, every step, what the stroke samples every step (the board's
+    # normal force): the Python scan of the contact list it replaces cost as much as the step.
+    zone = board.add_site(name=BOARD_TOUCH, type=mujoco.mjtGeom.mjGEOM_BOX,
+                          size=[h + BOARD_TOUCH_MARGIN for h in frame.half], group=5, rgba=[0, 0, 0, 0])
+    spec.add_sensor(name=BOARD_TOUCH, type=mujoco.mjtSensor.mjSENS_TOUCH,
+                    objtype=mujoco.mjtObj.mjOBJ_SITE, objname=zone.name)
     return board.add_geom(name=BOARD_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
                           size=list(frame.half), rgba=[0.76, 0.6, 0.42, 1],
                           friction=BOARD_FRICTION, priority=1, contype=0, conaffinity=0)
@@ -339,7 +349,7 @@ def build_scene_spec(placement: Placement, physics: Physics = DEFAULT_PHYSICS) -
     scenery = _add_foam(spec.worldbody, pose) + [spec.geom("table"), spec.geom("floor")]
     for geom in scenery:
         geom.contype, geom.conaffinity = OBJECT_CONTYPE, SCENERY_CONAFFINITY
-    _add_board(spec.worldbody, pose)
+    _add_board(spec, pose)
     for geom in scenery[:3]:  # foam: its values win against the knife's (priority)
         geom.priority = 1
         geom.friction = np.array(FOAM_FRICTION) * [physics.friction_scale, 1, 1]
