@@ -204,8 +204,7 @@ def summary_for_report(result: dict) -> dict:
         for r in world.values():
             for p in r["planners"].values():
                 for c in p["curve"]:
-                    c.pop("outcomes", None)
-                    c.pop("grasps", None)
+                    c.pop("grasps", None)  # the outcomes stay: the verdict pairs them
     if "costs" in keep:
         keep["costs"] = {k: v for k, v in keep["costs"].items() if k != "runs"}
     return keep
@@ -353,9 +352,9 @@ def main(argv=None) -> int:  # noqa: C901 (one script, read top to bottom)
     print(f"\nall runs in {args.out}: {total['wall_s']:.0f} s, {total['bare_arm_step_equivalents']:.3g} "
           "bare-arm-step equivalents")
     if args.write_notes:
-        command = ("nice -n 10 python benchmarks/claims.py --studies collect,cpu,validate,sweep,learning "
-                   f"--write-notes (all parts; {total['bare_arm_step_equivalents']:.2g} bare-arm-step equivalents "
-                   f"in {total['wall_s']:.0f} s on the loaded machine)")
+        command = (f"benchmarks/claims.py --out {args.out} --studies ... (the steps under \"Seeds\" below; "
+                   f"{len(total['runs'])} runs, {total['bare_arm_step_equivalents']:.2g} bare-arm-step equivalents "
+                   f"in {total['wall_s']:.0f} s on the shared machine), then --studies \"\" --write-notes")
         write_notes(table, command)
         for png in ("convergence.png", "code_budget.png", "learning.png"):
             if (args.out / png).is_file():
