@@ -431,7 +431,8 @@ def leave_one_knife_out(table, yaws: Sequence[float], workers: int = 1, learn: b
     Returns per reading the successes and trials per held-out knife and in total.
     """
     from kbgrasp.knife.dims import PRESETS, TRAINING_KNIVES
-    from kbgrasp.planner.replay import Query, learn_in_memory, replay
+    from kbgrasp.planner.ours import CodebookPlanner
+    from kbgrasp.planner.replay import Query, replay
     from kbgrasp.tasks import Task
     from kbgrasp.workers import spawn_executor
 
@@ -450,7 +451,8 @@ def leave_one_knife_out(table, yaws: Sequence[float], workers: int = 1, learn: b
                 queries = [Query(PRESETS[held], float(y), t) for y in yaws for t in Task]
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", GrowthCapWarning)
-                    trials = list(replay(cb, queries, learn_in_memory if learn else None, executor))
+                    planner = CodebookPlanner.prefit(cb, learn=learn)
+                    trials = list(replay(planner, queries, executor))
                 wins = sum(bool(t.result.success) for t in trials)
                 folds[held] = {"successes": wins, "trials": len(trials)}
                 if on_trial:
