@@ -62,6 +62,21 @@ MIN_FACE_POINTS = 20  # a side face seen by fewer points is not seen
 BUTT_ZONE = 0.03  # [m] the points this near the butt place it
 BUTT_PERCENTILE = 2.0
 END_FACING = 0.5  # cos 60 deg: a camera this square on to the handle's end sees its end face
+BOARD_CELL = 0.004  # [m] the height map's cell for wide tops
+LEVEL_STEP = 0.003  # [m] neighbouring cells of one level top differ by less
+MIN_BOARD_TOP = 0.01  # [m] a wide top lower than this is not looked for
+WIDE_TOP = 0.05  # [m] a disk this wide fits in a board's top (8 cm), in no knife's (<= 3 cm) or foam half (4 cm)
+BOARD_GROW = 0.006  # [m] a wide top's box grown by this (its walls' noise); the foam is 15 mm away
+TIP_ZONE = 0.005  # [m] the tip's last points: a front face if they span more than FRONT_FACE in height
+FRONT_FACE = 0.015  # [m]
+BLADE_ZONE = (0.5, 0.85)  # of L from the butt: the blade's faces that place the plane
+HALF_BLADE = 0.00125  # [m] half a blade's thickness (2.5 mm, the families' middle), when one face is seen
+SIDE_MIN = 0.002  # [m] a side's points are farther from the plane than this
+SIDE_OFFSET = 0.0  # [m] added to each side's widest point
+ENVELOPE_BIN = 0.01  # [m] along the axis: the highest point per bin is the knife's upper outline
+ENVELOPE_PERCENTILE = 75.0  # of the outline: the spine's straight part
+SPINE_OFFSET = 0.0  # [m] added to the outline's level
+SPINE_ABOVE = 0.003  # [m] the spine is the top when it stands this much above the handle's top face
 TIP_DROPPED_PX = 4.0  # [px] lost at the tip (chosen on the training knives of the sweep; thin blades lose more)
 
 
@@ -124,10 +139,11 @@ def smooth_depth(depth: np.ndarray, radius: int = SMOOTH_RADIUS, jump: float = S
     return np.where(valid, total / np.maximum(count, 1.0), 0.0).astype(np.float32)
 
 
-def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray]:
-    """Points above the table and off the robot, with each point's depth RMS [m]."""
-    clouds, sigmas = [], []
-    for frame in frames:
+def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points above the table and off the robot, with each point's depth RMS [m] and the
+    index of the frame (camera) that saw it."""
+    clouds, sigmas, cams = [], [], []
+    for index, frame in enumerate(frames):
         if frame.depth.size == 0:
             continue
         frame = Frame(frame.mount, smooth_depth(frame.depth), frame.origin)
@@ -138,12 +154,78 @@ def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray]:
         above = frame.valid & (height > 3.0 * sigma + TABLE_MARGIN) & (height < MAX_OBJECT_Z)
         clouds.append(point_cloud(frame, above))
         sigmas.append(sigma[above])
+        cams.append(np.full(len(sigmas[-1]), index, dtype=np.int64))
     if not clouds:
-        return np.zeros((0, 3)), np.zeros(0)
-    pts, sigma = np.concatenate(clouds), np.concatenate(sigmas).astype(np.float64)
+        return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
+    pts, sigma, cam = np.concatenate(clouds), np.concatenate(sigmas).astype(np.float64), np.concatenate(cams)
     keep = on_table(pts)
     keep[keep] = off_robot(pts[keep])
-    return pts[keep], sigma[keep]
+    return pts[keep], sigma[keep], cam[keep]
+
+
+def _disk(radius_cells: float) -> np.ndarray:
+    r = int(np.floor(radius_cells))
+    u, v = np.mgrid[-r:r + 1, -r:r + 1]
+    return (u * u + v * v) <= radius_cells * radius_cells
+
+
+def wide_tops(pts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Boxes lying on the table whose level top is wider than any knife's (a cutting board):
+    each as (world-from-rect 3x3 in the plane, extents, top height).
+
+    A height map (the mean height per BOARD_CELL cell) is level where it differs from each
+    4-neighbour by less than LEVEL_STEP; the level cells that hold a disk WIDE_TOP across
+    (a morphological opening) are a wide top. A knife's top is at most T (3 cm) wide; the
+    foam's top is 8 cm wide but split by the blade standing in it into two halves of 4 cm."""
+    if len(pts) < MIN_POINTS:
+        return []
+    lo = pts[:, :2].min(axis=0)
+    cells = np.floor((pts[:, :2] - lo) / BOARD_CELL).astype(np.int64)
+    shape = tuple(cells.max(axis=0) + 1)
+    flat = np.ravel_multi_index((cells[:, 0], cells[:, 1]), shape)
+    count = np.bincount(flat, minlength=shape[0] * shape[1]).reshape(shape)
+    total = np.bincount(flat, weights=pts[:, 2], minlength=shape[0] * shape[1]).reshape(shape)
+    have = count > 0
+    top = np.where(have, total / np.maximum(count, 1), 0.0)  # the mean height per cell (the max is the noise's)
+    level = have & (top > MIN_BOARD_TOP)
+    pad_top, pad_have = np.pad(top, 1), np.pad(have, 1)
+    for du, dv in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        other = pad_top[1 + du:1 + du + shape[0], 1 + dv:1 + dv + shape[1]]
+        other_have = pad_have[1 + du:1 + du + shape[0], 1 + dv:1 + dv + shape[1]]
+        level &= ~other_have | (np.abs(other - top) < LEVEL_STEP)
+    level = scipy.ndimage.binary_closing(level)  # single cells lost to the noise
+    wide = scipy.ndimage.binary_opening(level, structure=_disk(0.5 * WIDE_TOP / BOARD_CELL))
+    labels, n = scipy.ndimage.label(wide)
+    out = []
+    for label in range(1, n + 1):
+        ij = np.argwhere(labels == label)
+        if len(ij) * BOARD_CELL ** 2 < WIDE_TOP ** 2:
+            continue
+        xy = lo + (ij + 0.5) * BOARD_CELL
+        to_rect, extents = trimesh.bounds.oriented_bounds_2D(xy)
+        out.append((np.linalg.inv(to_rect), np.asarray(extents) + BOARD_CELL,
+                    float(np.median(top[ij[:, 0], ij[:, 1]]))))
+    return out
+
+
+def without_wide_tops(pts: np.ndarray) -> tuple[np.ndarray, int]:
+    """(N,) True for the points outside every :func:`wide_tops` box (its rectangle grown by
+    BOARD_GROW, up to its top + BOARD_GROW), and how many boxes there were."""
+    boxes = wide_tops(pts)
+    keep = np.ones(len(pts), dtype=bool)
+    for rect, extents, top in boxes:
+        local = (pts[:, :2] - rect[:2, 2]) @ rect[:2, :2]
+        # The level cells stop a cell or two short of the top's edges (a cell over an edge
+        # holds wall points too): the top's extent is that of its points at its level.
+        near = np.all(np.abs(local) <= 0.5 * extents + 2 * BOARD_CELL, axis=1) & (np.abs(pts[:, 2] - top) < LEVEL_STEP)
+        if near.sum() >= MIN_POINTS:
+            lo_r, hi_r = np.percentile(local[near], 0.5, axis=0), np.percentile(local[near], 99.5, axis=0)
+        else:
+            lo_r, hi_r = -0.5 * extents, 0.5 * extents
+        inside = np.all((local >= lo_r - BOARD_GROW) & (local <= hi_r + BOARD_GROW), axis=1) \
+            & (pts[:, 2] < top + BOARD_GROW)
+        keep &= ~inside
+    return keep, len(boxes)
 
 
 def _clusters(pts: np.ndarray) -> tuple[int, np.ndarray]:
@@ -203,6 +285,18 @@ def _mode(z: np.ndarray, bin_m: float = 0.001) -> float:
     return float(0.5 * (edges[i] + edges[i + 1]))
 
 
+def _outer_mode(v: np.ndarray, bin_m: float = 0.0005) -> float:
+    """The outermost dense level of distances from the plane: a flat face's distance (its
+    points spread about it by the depth noise), a rounded side's widest point (where the
+    distances of its surface points pile up). The highest peak among the outer half."""
+    bins = np.arange(0.0, v.max() + 3 * bin_m, bin_m)
+    counts, edges = np.histogram(v, bins)
+    counts = scipy.ndimage.gaussian_filter1d(counts.astype(float), 2.0)
+    far = edges[:-1] >= 0.5 * np.percentile(v, 90)
+    i = int(np.flatnonzero(far)[np.argmax(counts[far])])
+    return float(0.5 * (edges[i] + edges[i + 1]))
+
+
 def _dropped_width(frames: list[Frame], point: np.ndarray, outward: np.ndarray | None = None,
                    pixels: float | None = None) -> float:
     """[m] the outline the sensor drops at a world point: ``pixels`` (default 1 +
@@ -229,14 +323,14 @@ def _thickness(side: np.ndarray, top: np.ndarray, frames: list[Frame], at: np.nd
     pos, neg = side[side > 0], side[side < 0]
     if min(len(pos), len(neg)) >= MIN_FACE_POINTS and np.median(pos) - np.median(neg) > 0.004:
         diag["thickness_from"] = "two faces"
-        return float(np.median(pos) - np.median(neg))
+        return _outer_mode(pos) + _outer_mode(-neg)
     if len(top) < 10:
         return float(np.percentile(side, 99) - np.percentile(side, 1)) if len(side) >= 10 else 0.0
     if len(pos) >= len(neg):  # the +side face is seen: the far rim is the top's most negative
-        face = float(np.median(pos)) if len(pos) else float(np.percentile(top, 99))
+        face = _outer_mode(pos) if len(pos) >= MIN_FACE_POINTS else float(np.percentile(top, 99))
         rim = float(np.percentile(top, 1))
     else:
-        face = float(np.median(neg)) if len(neg) else float(np.percentile(top, 1))
+        face = -_outer_mode(-neg) if len(neg) >= MIN_FACE_POINTS else float(np.percentile(top, 1))
         rim = float(np.percentile(top, 99))
     diag["thickness_from"] = "one face and the top"
     return abs(face - rim) + _dropped_width(frames, at)
@@ -244,10 +338,15 @@ def _thickness(side: np.ndarray, top: np.ndarray, frames: list[Frame], at: np.nd
 
 def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     """The knife in ``frames`` (see the module's steps), or why none could be made out."""
-    pts, sigma = scene_points(frames)
+    pts, sigma, cam = scene_points(frames)
     diag: dict[str, Any] = {"points_above_table": int(len(pts))}
     if len(pts) < MIN_POINTS:
         return PerceptionFailure(f"no object on the table in view ({len(pts)} points above it)", diag)
+    keep, boards = without_wide_tops(pts)
+    pts, sigma, cam = pts[keep], sigma[keep], cam[keep]
+    diag["wide_tops_removed"] = boards
+    if len(pts) < MIN_POINTS:
+        return PerceptionFailure(f"no object on the table in view but a wide box ({len(pts)} points beside it)", diag)
     n, labels = _clusters(pts)
     best, best_top, highest = -1, -np.inf, 0.0
     for label in range(n):
@@ -267,14 +366,14 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
         across = centred @ minor
         if float(np.percentile(across, 99) - np.percentile(across, 1)) > MAX_TOP_WIDTH:
             continue
-        if top > best_top:
-            best, best_top = label, top
+        if member.sum() > best_top:  # the largest such object (the knife and its foam)
+            best, best_top = label, member.sum()
     if best < 0:
         return PerceptionFailure("no knife standing on the table in view "
                                  f"({n} objects, highest {highest * 1000:.0f} mm, none with a top narrow enough)",
                                  diag)
     member = labels == best
-    obj, obj_sigma = pts[member], sigma[member]
+    obj, obj_sigma, obj_cam = pts[member], sigma[member], cam[member]
     diag["object_points"] = int(len(obj))
 
     foam_z = _foam_top(obj[:, 2])
@@ -287,7 +386,7 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     local = (obj[:, :2] - rect[:2, 2]) @ rect[:2, :2]
     over_foam = np.all(np.abs(local) <= 0.5 * extents + 0.004, axis=1)
     knife_mask = ~(over_foam & (obj[:, 2] < foam_z + FOAM_MARGIN + 2.0 * obj_sigma))
-    knife = obj[knife_mask]
+    knife, knife_cam = obj[knife_mask], obj_cam[knife_mask]
     diag["foam_extents"] = tuple(float(e) for e in extents)
     diag["knife_points"] = int(len(knife))
     if len(knife) < MIN_POINTS:
@@ -331,7 +430,17 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     if not handle_low:
         butt_i, tip_i = tip_i, butt_i
     butt_out = _dropped_width(frames, knife[butt_i], outward=-tip_dir)
-    tip_out = _dropped_width(frames, knife[tip_i], pixels=TIP_DROPPED_PX)
+    # The tip: a point (its last millimetres lower than a few pixels: TIP_DROPPED_PX) or a
+    # front face (a cleaver's square nose, a blunt bread knife: dropped like the butt's outline).
+    t = along * (1.0 if handle_low else -1.0)  # from the butt's side toward the tip
+    t_tip = float(t.max())
+    near_tip = knife[t > t_tip - TIP_ZONE, 2]
+    front = float(np.percentile(near_tip, 98) - np.percentile(near_tip, 2)) if len(near_tip) >= 5 else 0.0
+    diag["tip_front_m"] = front
+    if front > FRONT_FACE:
+        tip_out = _dropped_width(frames, knife[tip_i], outward=tip_dir)
+    else:
+        tip_out = _dropped_width(frames, knife[tip_i], pixels=TIP_DROPPED_PX)
     # The butt is a face; where a camera looks at it, its noisiest points stick out along the
     # axis: its end is a low percentile of the points near it, not their extreme.
     if handle_low:
@@ -344,21 +453,35 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     hi_end += tip_out if handle_low else butt_out
     length = hi_end - lo_end
     yaw = float(np.degrees(np.arctan2(tip_dir[1], tip_dir[0]))) % 360.0
+    from_butt = (along - lo_end) if handle_low else (hi_end - along)
 
     # T: the handle's extent across the axis.
     # (Clear of the butt by BUTT_CLEARANCE: its end face, when a camera sees it, lies across the axis.)
-    if handle_low:
-        handle_zone = (along > lo_end + BUTT_CLEARANCE) & (along < lo_end + HANDLE_FRACTION * length)
-    else:
-        handle_zone = (along < hi_end - BUTT_CLEARANCE) & (along > hi_end - HANDLE_FRACTION * length)
-    handle_across = across[handle_zone]
-    if len(handle_across) < 10:
+    handle_zone = (from_butt > BUTT_CLEARANCE) & (from_butt < HANDLE_FRACTION * length)
+    if handle_zone.sum() < 10:
         return PerceptionFailure("the handle is not in view", diag)
     thickness = _thickness(across[handle_zone & ~band], across[handle_zone & band], frames,
                            knife[handle_zone].mean(axis=0), diag)
-    width = _width_from_height(z_top - foam_z)
+
+    # W: the knife's top above the foam (+ the slot's depth). The top is the handle's top
+    # face (dense, seen from above: z_top) unless the spine stands higher (a cleaver's or a
+    # chef's handle sits below its spine): the upper envelope of the blade along the axis.
+    bins = np.floor(from_butt / ENVELOPE_BIN).astype(np.int64)
+    ok = (bins >= 0) & (from_butt < length)
+    order = np.argsort(bins[ok], kind="stable")
+    env = []
+    if ok.any():
+        b_sorted, z_sorted = bins[ok][order], knife[ok, 2][order]
+        starts = np.flatnonzero(np.r_[True, np.diff(b_sorted) > 0])
+        counts = np.diff(np.r_[starts, len(b_sorted)])
+        maxima = np.maximum.reduceat(z_sorted, starts)
+        env = maxima[counts >= 3]
+    spine = float(np.percentile(env, ENVELOPE_PERCENTILE)) + SPINE_OFFSET if len(env) else z_top
+    top = spine if spine > z_top + SPINE_ABOVE else z_top
+    diag.update(spine_z=spine, top_from="spine" if top == spine else "handle top")
+    width = _width_from_height(top - foam_z)
     centre_xy = origin + 0.5 * (lo_end + hi_end) * axis
-    centre = (float(centre_xy[0]), float(centre_xy[1]), float(z_top - 0.5 * width))
+    centre = (float(centre_xy[0]), float(centre_xy[1]), float(top - 0.5 * width))
     diag.update(z_top=z_top, length_raw=length, thickness_raw=thickness)
 
     length_cm = float(np.clip(100 * length, MIN_LENGTH_CM, MAX_LENGTH_CM))

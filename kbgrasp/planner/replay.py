@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from kbgrasp import interrupt
@@ -30,6 +31,7 @@ from kbgrasp.knowledge.collection import Slot, candidate_psi
 from kbgrasp.planner.interface import ROUND_SIZE, Choice, Outcome, Pose, Request
 from kbgrasp.planner.ours import CodebookPlanner, Learner, learn_in_memory
 from kbgrasp.sim.execution import TrialLog, TrialResult
+from kbgrasp.sim.grasp import Grasp, pose_in_frame
 from kbgrasp.sim.trial import PERCEPTION_STAGE, run_trial
 from kbgrasp.knife.dims import KnifeDims
 from kbgrasp.sim.scene import DEFAULT_PHYSICS, Physics, Placement, build_scene
@@ -186,9 +188,30 @@ def execute_grasp(query: Query, grasp: np.ndarray, code: int | str, physics: Phy
             perceived = NoisyEstimate.of(perceived, scene.pose.pos, query.yaw_deg)
         trial = run_trial(scene, query.task, grasp, physics, record=record, perceived=perceived)
     result = trial.result
-    psi = candidate_psi(query.slot, result.measured_grasp) if result.success else None
+    slot = query.slot
+    if perceived is not None and not isinstance(perceived, NoisyEstimate) and result.measured_grasp is not None \
+            and getattr(perceived, "reason", None) is None:
+        # A robot knows only what it saw: G as the palm in the perceived knife's frame, and the
+        # candidate's D and O the perceived ones (what an update learns; docs/perception.md).
+        result = replace(result, measured_grasp=grasp_in_frame(result.measured_grasp, scene.pose.pos,
+                                                               scene.pose.rotation, *perceived.pose()))
+        slot = Slot.of(replace(query.placement, knife=perceived.dims, yaw_deg=float(perceived.yaw_deg)), query.task)
+    psi = candidate_psi(slot, result.measured_grasp) if result.success else None
     return ReplayTrial(query, code, np.asarray(grasp, dtype=float), result, psi, trial.log, physics,
                        perception=trial.perception_row())
+
+
+def grasp_in_frame(measured: np.ndarray, true_pos: np.ndarray, true_rot: np.ndarray, pos: np.ndarray,
+                   rot: np.ndarray) -> np.ndarray:
+    """G measured in the true knife's frame, re-expressed in another knife frame (the perceived
+    one): the palm's world pose is the same; fingers and gauges are unchanged."""
+    grasp = Grasp.from_vector(measured)
+    world_pos = np.asarray(true_pos) + np.asarray(true_rot) @ np.asarray(grasp.palm_pos)
+    world_rot = np.asarray(true_rot) @ grasp.palm_rotation
+    palm_pos, palm_rot = pose_in_frame(world_pos, world_rot, np.asarray(pos, float), np.asarray(rot, float))
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, palm_rot.flatten())
+    return replace(grasp, palm_pos=tuple(float(v) for v in palm_pos), palm_quat=tuple(quat)).as_vector()
 
 
 def select(codebook: Any, query: Query) -> int:
