@@ -162,11 +162,10 @@ def run(args: argparse.Namespace) -> int:
     if args.perception == "camera":
         from kbgrasp.evaluation.camera import run_perception_evaluation
 
-        if tuple(args.world) != ("paper",) or planners:
-            raise UserError("--perception camera runs the comparison in the paper's world (for now): "
-                            "drop --world and --planner")
+        if planners:
+            raise UserError("--perception camera runs our methods and the baselines (for now): drop --planner")
         _, tables, json_path = run_perception_evaluation(args.db, sizes, args.seed, args.workers, args.codebook,
-                                                         args.out, args.json, backend)
+                                                         args.out, args.json, backend, tuple(args.world), world_dbs)
         print(tables)
         print(f"wrote {json_path} and {args.out / 'evaluation.md'}")
         return 0

@@ -145,11 +145,20 @@ def worlds_section(result: dict[str, Any], heading: str = "###") -> list[str]:
 
 def perception_section(result: dict[str, Any], heading: str = "###") -> list[str]:
     """The cameras against the oracle on the same trials (kbgrasp.evaluation.camera), as
-    markdown lines; none when the result has no such comparison."""
+    markdown lines, one part per world; none when the result has no such comparison."""
     p = result.get("perception")
     if not p:
         return []
-    out = [f"{heading} Perception: camera against oracle, the same trials", "",
+    worlds = p.get("worlds") or {p.get("world", "paper"): p}
+    out: list[str] = []
+    for world, block in worlds.items():
+        out += _perception_world(block, world, heading, len(worlds) > 1)
+    return out
+
+
+def _perception_world(p: dict[str, Any], world: str, heading: str, named: bool) -> list[str]:
+    where = f" ({world} world)" if named else ""
+    out = [f"{heading} Perception: camera against oracle, the same trials{where}", "",
            "| method | oracle | camera |", "|---|---|---|"]
     out += [f"| {m} | {pct(v['oracle'])} | {pct(v['camera'])} |" for m, v in p["methods"].items()]
     e = p["errors"]
@@ -166,6 +175,21 @@ def perception_section(result: dict[str, Any], heading: str = "###") -> list[str
         out += [f"| {b['bin']} | {b['trials']} | {100 * b['camera_failure']:.0f} % | "
                 + ("-" if b["oracle_failure"] is None else f"{100 * b['oracle_failure']:.0f} %") + " |"
                 for b in p[key]]
+    per_trial = p.get("per_trial") or []
+    if per_trial:
+        out += ["", "Error per trial (each trial once; successes of the methods with the camera and with the oracle):",
+                "", "| knife [cm] | yaw | task | at [m] | L, W, T [mm] | position [mm] | yaw [deg] | camera | oracle |",
+                "|---|---|---|---|---|---|---|---|---|"]
+        for t in per_trial:
+            at = "-" if t.get("x") is None else f"{t['x']:.2f}, {t['y']:.2f}"
+            err = t.get("error")
+            dims = "not made out" if err is None else ", ".join(f"{err[k]:+.1f}" for k in
+                                                                 ("length_mm", "width_mm", "thickness_mm"))
+            pos = "-" if err is None else f"{err['position_mm']:.1f}"
+            yaw = "-" if err is None else f"{err['yaw_deg']:+.1f}"
+            knife = ",".join(f"{v:g}" for v in t["knife"])
+            out.append(f"| {knife} | {t['yaw_deg']:g} | {t['task']} | {at} | {dims} | {pos} | {yaw} | "
+                       f"{t['camera_successes']}/{t['methods']} | {t['oracle_successes']}/{t['methods']} |")
     c = p["cost"]
     line = (f"\nCost: {c['trials_per_mode']} trials per mode, {c['wall_s']['oracle']:.0f} s with the oracle, "
             f"{c['wall_s']['camera']:.0f} s with the camera (x{c['camera_over_oracle']:.2f})")

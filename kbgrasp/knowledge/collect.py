@@ -228,6 +228,8 @@ def collect(db: Path, slots: Sequence[Slot], seed: int, max_attempts: int = DEFA
         kb.bind_seed(seed)
         finished = kb.finished_slots()
         todo = [s for s in slots if not is_finished(finished.get(s.key), max_attempts)]
+        if todo:
+            kb.note_perception("camera" if camera else "oracle")
         run = {"workers": workers, "backend": backend.kind, "slots_run": 0, "slots_skipped": len(slots) - len(todo),
                "attempts_run": 0, "successes_run": 0, "interrupted": False}
         recorder = None

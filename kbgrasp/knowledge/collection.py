@@ -190,6 +190,8 @@ def collect_slot(slot: Slot, seed: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS
         interrupt.check()
         grasp = sample_grasp(rng, scene.pose, slot.task, index)
         trial = run_trial(scene, slot.task, grasp, record=record, perceived=seen)
+        if camera:  # the attempt says what it acted on (the knowledge base's layout is unchanged)
+            trial.result.metrics["perception"] = {"mode": "camera", **(trial.perception_row() or {})}
         if getattr(seen, "reason", None) is not None:
             outcome.attempts.append(Attempt(index, grasp.as_vector(), trial.result, trial.log))
             break

@@ -345,6 +345,28 @@ class KnowledgeBase:
             raise UserError(f"{shown(self.path)} holds a collection made with --seed {current}, not {seed}; "
                             "use that seed to resume, or another --db")
 
+    @_sql("recording the perception mode")
+    def note_perception(self, mode: str) -> None:
+        """Record in ``kb_meta`` which perception collected into the file: ``perception`` is
+        absent for the oracle alone (every file before issue 13 and every oracle collection, so
+        an oracle collection writes nothing new), ``camera``, or ``oracle+camera`` once both
+        collected into it. Each camera attempt also says so in its own ``metrics``
+        (``metrics["perception"]["mode"]``); no column changes (docs/perception.md)."""
+        with self._transaction() as c:
+            meta = dict(c.execute("SELECT key, value FROM kb_meta").fetchall())
+            current = meta.get("perception")
+            if mode == "oracle" and current is None:
+                return
+            modes = set((current or "oracle").split("+")) | {mode}
+            if current is None and mode == "camera" and self.count("slots") == 0:
+                modes = {"camera"}
+            value = "+".join(m for m in ("oracle", "camera") if m in modes)
+            c.execute("INSERT OR REPLACE INTO kb_meta (key, value) VALUES ('perception', ?)", (value,))
+
+    def perception_mode(self) -> str:
+        """Which perception collected the file (:meth:`note_perception`): oracle, camera or oracle+camera."""
+        return self.meta().get("perception", "oracle")
+
     # -- slots --------------------------------------------------------------------------------------
     @_sql("reading the slots")
     def finished_slots(self) -> dict[str, SlotStatus]:
@@ -516,7 +538,7 @@ class KnowledgeBase:
 
     @_sql("updating a codebook")
     def update_codebook(self, name: str, apply: Callable[[Any], T], n_updates: int = 1,
-                        before_commit: Callable[[], None] | None = None) -> tuple[Any, T]:
+                        before_commit: Callable[[], None] | None = None, perception: str = "oracle") -> tuple[Any, T]:
         """Read-modify-write the latest codebook ``name`` in one ``BEGIN IMMEDIATE`` transaction.
 
         ``apply(codebook)`` changes the codebook in place (e.g. ``Codebook.update`` for each
@@ -524,7 +546,8 @@ class KnowledgeBase:
         each applies its change to the other's result, so no update is lost. The updated
         codebook is stored as the latest of ``name`` with ``updates`` counted in its
         parameters; intermediate updated versions are dropped, the built one (parameter
-        ``built``) is kept. ``before_commit()`` runs inside the transaction, after every
+        ``built``) is kept; updates from another ``perception`` than the oracle are also counted
+        in ``updates_by_perception``. ``before_commit()`` runs inside the transaction, after every
         write and just before COMMIT (replay writes its JSON there, so no update is stored
         that the JSON does not report); if it raises, nothing is stored. Returns (the
         updated codebook, what ``apply`` returned).
@@ -545,6 +568,10 @@ class KnowledgeBase:
             was_built = bool(params.get("built", False))
             result = apply(codebook)
             params.update({"built": False, "updates": int(params.get("updates", 0)) + int(n_updates)})
+            if perception != "oracle":  # updates learnt from what the cameras saw, counted apart
+                by = dict(params.get("updates_by_perception", {}))
+                by[perception] = int(by.get(perception, 0)) + int(n_updates)
+                params["updates_by_perception"] = by
             self._conn.execute(
                 "INSERT INTO codebooks (name, schema, data, parameters, created) VALUES (?, ?, ?, ?, ?)",
                 (name, SCHEMA, sqlite3.Binary(codebook.to_bytes()), _json(params), _now()))

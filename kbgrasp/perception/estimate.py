@@ -17,8 +17,8 @@ pose follow the knife's). Steps (docs/perception.md says why each is what it is)
    points over the footprint below the foam's top (+ margin) are the foam, the rest the knife;
 5. the knife's axis: a line through the top of the knife (the spine and the handle's top lie on
    one line, whose points are symmetric about the blade plane) and the blade's points;
-6. which end is the handle: the handle's top face is T wide, the blade's spine 2 mm, so the
-   handle end's top band is wider and holds more points;
+6. which end is the handle: the handle's top is T wide, the blade's spine 2-4 mm, so the top
+   band of the handle's end (each end zone's own top) is wider and holds more points;
 7. L: the extent of the knife's points along the axis; T: the extent across it, at the handle;
    W: the spine's height above the foam plus the slot's depth (the fixture's convention,
    :func:`kbgrasp.sim.scene.slot_depth`, a known property of the foam holder); the box centre
@@ -67,12 +67,12 @@ LEVEL_STEP = 0.003  # [m] neighbouring cells of one level top differ by less
 MIN_BOARD_TOP = 0.01  # [m] a wide top lower than this is not looked for
 WIDE_TOP = 0.05  # [m] a disk this wide fits in a board's top (8 cm), in no knife's (<= 3 cm) or foam half (4 cm)
 BOARD_GROW = 0.006  # [m] a wide top's box grown by this (its walls' noise); the foam is 15 mm away
+MAX_MIRRORED = 1.6  # a mirrored T more than this times the top's is a plane misplaced, not a rounded side
+ROUNDED_SPREAD = 0.0015  # [m] a side seen whose points spread wider across the axis (quartiles) is rounded
 TIP_ZONE = 0.005  # [m] the tip's last points: a front face if they span more than FRONT_FACE in height
 FRONT_FACE = 0.015  # [m]
 BLADE_ZONE = (0.5, 0.85)  # of L from the butt: the blade's faces that place the plane
 HALF_BLADE = 0.00125  # [m] half a blade's thickness (2.5 mm, the families' middle), when one face is seen
-SIDE_MIN = 0.002  # [m] a side's points are farther from the plane than this
-SIDE_OFFSET = 0.0  # [m] added to each side's widest point
 ENVELOPE_BIN = 0.01  # [m] along the axis: the highest point per bin is the knife's upper outline
 ENVELOPE_PERCENTILE = 75.0  # of the outline: the spine's straight part
 SPINE_OFFSET = 0.0  # [m] added to the outline's level
@@ -315,7 +315,7 @@ def _dropped_width(frames: list[Frame], point: np.ndarray, outward: np.ndarray |
 
 
 def _thickness(side: np.ndarray, top: np.ndarray, frames: list[Frame], at: np.ndarray,
-               diag: dict[str, Any]) -> float:
+               diag: dict[str, Any], plane: float | None = None) -> float:
     """T from the handle's points across the axis: ``side`` (below the top band: its side faces)
     and ``top`` (its top face). Both sides seen: the distance between the two faces (their
     medians). One side seen: from that face to the top face's far rim, which the sensor drops
@@ -332,8 +332,19 @@ def _thickness(side: np.ndarray, top: np.ndarray, frames: list[Frame], at: np.nd
     else:
         face = -_outer_mode(-neg) if len(neg) >= MIN_FACE_POINTS else float(np.percentile(top, 1))
         rim = float(np.percentile(top, 99))
+    seen = pos if len(pos) >= len(neg) else -neg
+    spread = float(np.percentile(seen, 75) - np.percentile(seen, 25)) if len(seen) >= MIN_FACE_POINTS else 0.0
+    diag["face_spread"] = spread
+    from_top = abs(face - rim) + _dropped_width(frames, at)
+    mirrored = 2.0 * abs(face - plane) if plane is not None else 0.0
+    if spread > ROUNDED_SPREAD and from_top < mirrored < MAX_MIRRORED * from_top:
+        # A rounded side (an oval or round section: its points spread across the axis, a flat
+        # face's do not): the top's far rim lies inside the handle's widest point; the seen
+        # side's widest point mirrored in the plane instead.
+        diag["thickness_from"] = "one face and the plane"
+        return mirrored
     diag["thickness_from"] = "one face and the top"
-    return abs(face - rim) + _dropped_width(frames, at)
+    return from_top
 
 
 def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
@@ -413,14 +424,44 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     lo_end, hi_end = float(along.min()), float(along.max())
     length = hi_end - lo_end
 
-    # Handle end: the end zone whose top band is wider (its std across the axis) x fuller.
+    # Handle end: the end zone whose own top band (within TOP_BAND of that zone's top) is wider
+    # across the axis x fuller: a handle's top is T wide, a blade's spine 2-4 mm (each zone's
+    # own top, as a cleaver's handle sits below its spine).
     zone = END_FRACTION * length
     score = []
     for in_zone in (along < lo_end + zone, along > hi_end - zone):
-        sel = in_zone & band
-        score.append(float(np.std(across[sel])) * sel.sum() if sel.sum() > 2 else 0.0)
+        z = knife[in_zone, 2]
+        if len(z) <= 10:
+            score.append(0.0)
+            continue
+        own = z > np.percentile(z, 98) - TOP_BAND
+        a = across[in_zone][own]
+        score.append(float(np.std(a)) * len(a) if len(a) > 2 else 0.0)
     handle_low = score[0] >= score[1]
     diag["handle_scores"] = tuple(score)
+    # The axis refined on the blade's faces: each camera's points of the blade (below the top
+    # band, away from both ends) lie on one flat face, a long straight line in the table plane
+    # (the top band's line tilts where a tall blade's face and a handle's top mix in it).
+    from_butt0 = (along - lo_end) if handle_low else (hi_end - along)
+    blade0 = (from_butt0 > BLADE_ZONE[0] * length) & (from_butt0 < BLADE_ZONE[1] * length) & ~band
+    directions, weights = [], []
+    for k in range(len(frames)):
+        sel = blade0 & (knife_cam == k)
+        if sel.sum() >= 4 * MIN_FACE_POINTS:
+            face_xy = xy[sel]
+            _, sv, vt = np.linalg.svd(face_xy - face_xy.mean(axis=0), full_matrices=False)
+            if sv[0] > 5.0 * sv[1]:  # a long thin line of points, not a face seen end-on
+                directions.append(vt[0] if vt[0] @ axis >= 0 else -vt[0])
+                weights.append(float(sel.sum()))
+    if directions:
+        refined = np.average(directions, axis=0, weights=weights)
+        axis = refined / np.linalg.norm(refined)
+        normal = np.array([-axis[1], axis[0]])
+        along = (xy - origin) @ axis
+        across = (xy - origin) @ normal
+        lo_end, hi_end = float(along.min()), float(along.max())
+        length = hi_end - lo_end
+    diag["axis_from"] = "blade faces" if directions else "top band"
     tip_dir = axis if handle_low else -axis
     # The ends' outline, which the sensor drops (1 pixel at a depth edge and the next with
     # probability edge_drop_extra), put back at each end's range: at the handle's end unless a
@@ -460,8 +501,27 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     handle_zone = (from_butt > BUTT_CLEARANCE) & (from_butt < HANDLE_FRACTION * length)
     if handle_zone.sum() < 10:
         return PerceptionFailure("the handle is not in view", diag)
+    # The knife's plane of symmetry (the blade's), across the axis: each camera sees the blade's
+    # face on its side; cameras on both sides: halfway between the faces they see; on one side:
+    # that face less half a blade (HALF_BLADE).
+    cam_xy = np.array([f.mount.world_from_camera[:2, 3] for f in frames])
+    cam_side = np.sign((cam_xy - origin) @ normal)
+    blade = (from_butt > BLADE_ZONE[0] * length) & (from_butt < BLADE_ZONE[1] * length) & ~band
+    faces: dict[int, list[float]] = {}
+    for k in range(len(frames)):
+        sel = blade & (knife_cam == k)
+        if sel.sum() >= MIN_FACE_POINTS:
+            faces.setdefault(int(cam_side[k]), []).append(float(np.median(across[sel])))
+    if 1 in faces and -1 in faces:
+        plane: float | None = 0.5 * (float(np.mean(faces[1])) + float(np.mean(faces[-1])))
+    elif faces:
+        side = next(iter(faces))
+        plane = float(np.mean(faces[side])) - side * HALF_BLADE
+    else:
+        plane = None
+    diag["plane_offset"] = plane
     thickness = _thickness(across[handle_zone & ~band], across[handle_zone & band], frames,
-                           knife[handle_zone].mean(axis=0), diag)
+                           knife[handle_zone].mean(axis=0), diag, plane)
 
     # W: the knife's top above the foam (+ the slot's depth). The top is the handle's top
     # face (dense, seen from above: z_top) unless the spine stands higher (a cleaver's or a

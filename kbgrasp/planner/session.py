@@ -149,7 +149,8 @@ def replay_knowledge_base(db: Path, codebook_name: str, queries: Sequence[Query]
         if codebook_name not in kb.codebook_names():
             raise UserError(f"{shown(db)} holds no codebook named {codebook_name!r}; run kbgrasp build first")
         codebook, params = kb.load_codebook(codebook_name)
-        learner = KnowledgeBaseLearner(kb, codebook_name) if update else None
+        learner = KnowledgeBaseLearner(kb, codebook_name, "oracle" if camera_seed is None else "camera") \
+            if update else None
         journal.write(rows)
         if on_start:
             on_start(codebook.n_codes, params)
