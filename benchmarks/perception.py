@@ -7,7 +7,10 @@
 ``--sweep``: the 9 presets at 36 yaws (every 10 deg), each yaw at one of five spots of the
 field (the paper's spot and four toward the field's corners, in turn), the sensor's error seeded
 per case; prints the distribution of each error (median, 95th percentile, worst) against the
-aims, the cases over the aims, and with ``--write`` puts the table into docs/perception.md.
+aims and the tests' bounds, the cases over them, and with ``--write`` puts the table into
+docs/perception.md. ``--families``: the same for every knife family each preset allows, at the
+36 yaws, in the field world (its board on the table), 432 cases
+(:mod:`kbgrasp.perception.sweep` holds both case lists; the tests run a sample of them).
 
 ``--cost``: scripted trials (both tasks, three knives, four yaws) and, in the same process,
 capture + estimate of each trial's scene with one render thread (set LP_NUM_THREADS=1 before
@@ -31,21 +34,18 @@ os.environ.setdefault("LP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from kbgrasp.knife.dims import PRESETS, TRAINING_YAWS_DEG  # noqa: E402
+from kbgrasp.knife.dims import PRESETS  # noqa: E402
 from kbgrasp.perception import Perceived, capture, estimate  # noqa: E402
 from kbgrasp.sim.scene import Placement, build_scene  # noqa: E402
 from kbgrasp.sim.trial import perception_error  # noqa: E402
 
-SPOTS = ((0.70, 0.0), (0.50, 0.35), (0.90, -0.35), (0.50, -0.35), (0.90, 0.35))
-AIMS = {"length_mm": 5.0, "width_mm": 5.0, "thickness_mm": 3.0, "position_mm": 5.0, "yaw_deg": 3.0}
+from kbgrasp.perception.sweep import AIMS, BOUNDS, family_cases, preset_cases  # noqa: E402
+
 DOC = ROOT / "docs" / "perception.md"
 
 
-def sweep_cases(knives=tuple(PRESETS), yaws=TRAINING_YAWS_DEG, spots=SPOTS):
-    for k, name in enumerate(knives):
-        for i, yaw in enumerate(yaws):
-            x, y = spots[(i + k) % len(spots)]
-            yield name, Placement(PRESETS[name], yaw, x, y)
+def sweep_cases():
+    return preset_cases()
 
 
 def run_case(placement: Placement, seed: int) -> tuple[dict[str, float] | None, str, float]:
@@ -66,24 +66,12 @@ def distribution(errors: list[dict[str, float]]) -> dict[str, tuple[float, float
     return out
 
 
-def family_cases(yaws=tuple(float(30 * i) for i in range(12)), spots=SPOTS):
-    """Every family other than the paper's on each preset it allows, 12 yaws, the field world."""
-    from kbgrasp.knife.families import compatible_families
-
-    n = 0
-    for name, dims in PRESETS.items():
-        for family in compatible_families(dims):
-            for i, yaw in enumerate(yaws):
-                x, y = spots[n % len(spots)]
-                n += 1
-                yield f"{name}/{family}", Placement(dims, yaw, x, y, family, i, "field")
-
-
 def sweep(write: bool, families: bool = False) -> int:
     errors, failures, overs, over = [], [], [], {k: 0 for k in AIMS}
     flips = 0
     start = time.perf_counter()
     cases = family_cases() if families else sweep_cases()
+    over_bound = {k: 0 for k in AIMS}
     for n, (name, placement) in enumerate(cases):
         err, reason, _ = run_case(placement, seed=n)
         if err is None:
@@ -93,20 +81,23 @@ def sweep(write: bool, families: bool = False) -> int:
         flips += abs(err["yaw_deg"]) > 90.0
         for key, aim in AIMS.items():
             over[key] += abs(err[key]) > aim
+            over_bound[key] += abs(err[key]) > BOUNDS[key]
         if any(abs(err[key]) > aim for key, aim in AIMS.items()):
             overs.append(f"{name} yaw {placement.yaw_deg:g} at ({placement.x}, {placement.y}): "
                          + ", ".join(f"{k} {v:+.1f}" for k, v in err.items()))
     cases = len(errors) + len(failures)
     dist = distribution(errors)
-    what = ("every family a preset allows (chef, santoku, bread, cleaver, utility) x 12 yaws, five spots in turn, "
+    what = ("every family a preset allows (chef, santoku, bread, cleaver, utility) x 36 yaws, five spots in turn, "
             "the field world" if families else "9 presets x 36 yaws, five spots in turn")
     lines = [f"{cases} cases ({what}), {len(failures)} failed, "
              f"{flips} handle/tip flips; |error| of the rest:", "",
-             "| quantity | aim | median | 95th percentile | worst | over the aim |", "|---|---:|---:|---:|---:|---:|"]
+             "| quantity | aim | tests' bound | median | 95th percentile | worst | over the aim | over the bound |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for key, aim in AIMS.items():
         med, p95, worst = dist[key]
         unit = "deg" if key == "yaw_deg" else "mm"
-        lines.append(f"| {key.rsplit('_', 1)[0]} | {aim:g} {unit} | {med:.1f} | {p95:.1f} | {worst:.1f} | {over[key]} |")
+        lines.append(f"| {key.rsplit('_', 1)[0]} | {aim:g} {unit} | {BOUNDS[key]:g} | {med:.1f} | {p95:.1f} | "
+                     f"{worst:.1f} | {over[key]} | {over_bound[key]} |")
     text = "\n".join(lines)
     print(text)
     for f in failures:

@@ -13,6 +13,7 @@ import pytest
 from kbgrasp.knife.dims import PRESETS
 from kbgrasp.perception import Perceived, PerceptionFailure, capture, estimate, perceive, rig_for
 from kbgrasp.perception.render import sensor_depth
+from kbgrasp.perception.sweep import AIMS, BOUNDS
 from kbgrasp.sim.cameras import CAMERAS, D435
 from kbgrasp.sim.scene import Placement, build_scene
 from kbgrasp.sim.smoke import scripted_grasp
@@ -20,8 +21,9 @@ from kbgrasp.sim.trial import perception_error, run_trial
 from kbgrasp.tasks import Task
 
 # The aims of issue 13, and where a bound is looser (docs/perception.md says why; never
-# more than twice the aim).
-BOUNDS = {"length_mm": 10.0, "width_mm": 5.0, "thickness_mm": 3.0, "position_mm": 5.0, "yaw_deg": 3.0}
+# more than twice the aim): kbgrasp.perception.sweep.BOUNDS. The paper's shape is held to
+# the aims but for L (its tip).
+PAPER_BOUNDS = {**AIMS, "length_mm": BOUNDS["length_mm"]}
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +91,7 @@ def test_estimate_within_the_aims(knife, yaw, x, y):
     assert isinstance(perceived, Perceived), perceived
     error = perception_error(placement, scene.pose.pos, perceived)
     assert abs(error["yaw_deg"]) < 90.0, f"handle and tip flipped: {error}"
-    for key, bound in BOUNDS.items():
+    for key, bound in PAPER_BOUNDS.items():
         assert abs(error[key]) <= bound, f"{key}: {error}"
     # The yaw axis of Placement, through the paper shape's heel, comes back too.
     assert np.hypot(perceived.x - x, perceived.y - y) < 0.012
@@ -107,7 +109,7 @@ def test_the_field_worlds_board_is_seen_and_told_from_the_knife():
     perceived = estimate(frames)
     assert isinstance(perceived, Perceived), perceived
     error = perception_error(placement, scene.pose.pos, perceived)
-    for key, bound in BOUNDS.items():
+    for key, bound in PAPER_BOUNDS.items():
         assert abs(error[key]) <= bound, f"{key}: {error}"
 
 

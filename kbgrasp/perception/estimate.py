@@ -67,8 +67,9 @@ LEVEL_STEP = 0.003  # [m] neighbouring cells of one level top differ by less
 MIN_BOARD_TOP = 0.01  # [m] a wide top lower than this is not looked for
 WIDE_TOP = 0.05  # [m] a disk this wide fits in a board's top (8 cm), in no knife's (<= 3 cm) or foam half (4 cm)
 BOARD_GROW = 0.006  # [m] a wide top's box grown by this (its walls' noise); the foam is 15 mm away
-MAX_MIRRORED = 1.6  # a mirrored T more than this times the top's is a plane misplaced, not a rounded side
-ROUNDED_SPREAD = 0.0015  # [m] a side seen whose points spread wider across the axis (quartiles) is rounded
+MAX_MIRRORED = 1.8  # a mirrored T more than this times the top's is a plane misplaced, not a rounded side
+MAX_REFINE_DEG = 4.0  # [deg] the blade faces' line turns the top band's by less, or is not taken
+ROUNDED_SPREAD = 0.00115  # [m] a side seen whose points spread wider across the axis (quartiles) is rounded
 TIP_ZONE = 0.005  # [m] the tip's last points: a front face if they span more than FRONT_FACE in height
 FRONT_FACE = 0.015  # [m]
 BLADE_ZONE = (0.5, 0.85)  # of L from the butt: the blade's faces that place the plane
@@ -453,9 +454,12 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
             if sv[0] > 5.0 * sv[1]:  # a long thin line of points, not a face seen end-on
                 directions.append(vt[0] if vt[0] @ axis >= 0 else -vt[0])
                 weights.append(float(sel.sum()))
+    refined = np.average(directions, axis=0, weights=weights) if directions else axis
+    refined = refined / np.linalg.norm(refined)
+    if directions and refined @ axis < np.cos(np.radians(MAX_REFINE_DEG)):
+        directions = []  # a face seen too obliquely to be straight; the top band's line stays
     if directions:
-        refined = np.average(directions, axis=0, weights=weights)
-        axis = refined / np.linalg.norm(refined)
+        axis = refined
         normal = np.array([-axis[1], axis[0]])
         along = (xy - origin) @ axis
         across = (xy - origin) @ normal

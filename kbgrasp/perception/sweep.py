@@ -40,3 +40,7 @@ def family_cases(yaws: tuple[float, ...] = YAWS) -> Iterator[tuple[str, Placemen
                 x, y = SPOTS[n % len(SPOTS)]
                 n += 1
                 yield f"{name}/{family}", Placement(dims, yaw, x, y, family, i, "field")
+# What the tests enforce: the aims, or (docs/perception.md, "Where the bounds are looser",
+# gives each cause) looser, never more than twice the aim.
+BOUNDS: dict[str, float] = {"length_mm": 10.0, "width_mm": 5.0, "thickness_mm": 6.0, "position_mm": 10.0,
+                            "yaw_deg": 6.0}
