@@ -112,7 +112,7 @@ def test_failures_follow_the_estimate_error_in_bins():
                 "success": success, "failure_stage": None if success else "lift", "perception": perception}
 
     camera = [row(0, True, 0.5), row(90, False, 170.0, 30.0), row(180, False), row(270, True, -2.0, 3.0)]
-    oracle = {("m", (29.2, 6.7, 1.7), y, "delivery"): row(y, True) for y in (0, 90, 180, 270)}
+    oracle = {("m", (29.2, 6.7, 1.7), y, "delivery", None, None): row(y, True) for y in (0, 90, 180, 270)}
     bins = {b["bin"]: b for b in error_bins(camera, oracle, "yaw_deg", YAW_BINS)}
     assert bins["90 to 180.01"]["camera_failure"] == 1.0 and bins["90 to 180.01"]["oracle_failure"] == 0.0
     assert bins["0 to 1"]["camera_failure"] == 0.0 and bins["perception failed"]["trials"] == 1
