@@ -67,6 +67,9 @@ LEVEL_STEP = 0.003  # [m] neighbouring cells of one level top differ by less
 MIN_BOARD_TOP = 0.01  # [m] a wide top lower than this is not looked for
 WIDE_TOP = 0.05  # [m] a disk this wide fits in a board's top (8 cm), in no knife's (<= 3 cm) or foam half (4 cm)
 BOARD_GROW = 0.006  # [m] a wide top's box grown by this (its walls' noise); the foam is 15 mm away
+BOARD_SEARCH = 0.02  # [m] the top's level points are looked for this far past its level cells (the knife: 4 cm or more)
+BOARD_RIM = 0.015  # [m] and by this at the top's own level (within BOARD_RIM_DEPTH)
+BOARD_RIM_DEPTH = 0.005  # [m]
 MAX_MIRRORED = 1.8  # a mirrored T more than this times the top's is a plane misplaced, not a rounded side
 MAX_REFINE_DEG = 4.0  # [deg] the blade faces' line turns the top band's by less, or is not taken
 ROUNDED_SPREAD = 0.00115  # [m] a side seen whose points spread wider across the axis (quartiles) is rounded
@@ -218,14 +221,18 @@ def without_wide_tops(pts: np.ndarray) -> tuple[np.ndarray, int]:
         local = (pts[:, :2] - rect[:2, 2]) @ rect[:2, :2]
         # The level cells stop a cell or two short of the top's edges (a cell over an edge
         # holds wall points too): the top's extent is that of its points at its level.
-        near = np.all(np.abs(local) <= 0.5 * extents + 2 * BOARD_CELL, axis=1) & (np.abs(pts[:, 2] - top) < LEVEL_STEP)
+        near = np.all(np.abs(local) <= 0.5 * extents + BOARD_SEARCH, axis=1) & (np.abs(pts[:, 2] - top) < LEVEL_STEP)
         if near.sum() >= MIN_POINTS:
             lo_r, hi_r = np.percentile(local[near], 0.5, axis=0), np.percentile(local[near], 99.5, axis=0)
         else:
             lo_r, hi_r = -0.5 * extents, 0.5 * extents
         inside = np.all((local >= lo_r - BOARD_GROW) & (local <= hi_r + BOARD_GROW), axis=1) \
             & (pts[:, 2] < top + BOARD_GROW)
-        keep &= ~inside
+        # The top's rim, noisier than its middle, farther out: at its own level only (the
+        # foam's top is 2 cm lower, the knife 5 cm away across the board's long sides).
+        rim = np.all((local >= lo_r - BOARD_RIM) & (local <= hi_r + BOARD_RIM), axis=1) \
+            & (np.abs(pts[:, 2] - top) < BOARD_RIM_DEPTH)
+        keep &= ~(inside | rim)
     return keep, len(boxes)
 
 
