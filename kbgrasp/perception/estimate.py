@@ -6,23 +6,27 @@ known: the knife and the foam block it stands in, which is built per knife (its 
 pose follow the knife's). Steps (docs/perception.md says why each is what it is):
 
 1. every camera's depth through an edge-preserving spatial filter (5 x 5, neighbours within 8 mm),
-   its valid pixels back-projected to the world frame, one cloud;
+   its valid pixels back-projected to the world frame, one cloud (each point's camera kept);
 2. the table removed (points above it by more than 3 sigma of their depth error, on the table),
    and the robot (points inside its geoms' boxes, grown by 2 cm);
-3. the points split into connected clusters (5 mm voxels, neighbours linked, scipy.ndimage); the object is the
-   highest cluster whose top band is narrow (a knife's top is at most T wide, a board's is wider);
-4. the foam's top is the lowest dense level of that cluster (a z histogram); its footprint the
+3. boards removed: a box lying on the table whose level top holds a 5 cm disk (a height map's
+   morphological opening; no knife's top is that wide, the foam's is split by the blade);
+4. the points split into connected clusters (5 mm voxels, neighbours linked, scipy.ndimage); the
+   object is the largest cluster whose top band is narrow (a knife's top is at most T wide);
+5. the foam's top is the lowest dense level of that cluster (a z histogram); its footprint the
    cells of that level that survive a morphological opening (the handle's sides crossing the
    level are thin lines, the foam's top is 8 cm wide), boxed by trimesh's oriented bounds;
    points over the footprint below the foam's top (+ margin) are the foam, the rest the knife;
-5. the knife's axis: a line through the top of the knife (the spine and the handle's top lie on
-   one line, whose points are symmetric about the blade plane) and the blade's points;
-6. which end is the handle: the handle's top is T wide, the blade's spine 2-4 mm, so the top
-   band of the handle's end (each end zone's own top) is wider and holds more points;
-7. L: the extent of the knife's points along the axis; T: the extent across it, at the handle;
-   W: the spine's height above the foam plus the slot's depth (the fixture's convention,
-   :func:`kbgrasp.sim.scene.slot_depth`, a known property of the foam holder); the box centre
-   halfway between the ends, on the axis, W/2 below the spine.
+6. the knife's axis: a line through the top of the knife (the spine and the handle's top lie on
+   one line, whose points are symmetric about the blade plane), refined on the blade's faces;
+7. which end is the handle: the handle's top is T wide, the blade's spine 2-4 mm, so the top
+   band of the handle's end zone (each zone's own top) is wider and holds more points;
+8. L: the extent of the knife's points along the axis, each end's dropped outline put back (a
+   point, or a face); T: across the axis at the handle (two sides seen: between them; one: to the
+   top's far rim, or a rounded side mirrored in the blade's plane); W: the top's height above the
+   foam (the handle's top face, or the spine's outline where it stands higher) plus the slot's
+   depth (the fixture's convention, :func:`kbgrasp.sim.scene.slot_depth`, a known property of the
+   foam holder); the box centre halfway between the ends, on the axis, W/2 below the top.
 """
 
 from __future__ import annotations
@@ -131,16 +135,24 @@ def smooth_depth(depth: np.ndarray, radius: int = SMOOTH_RADIUS, jump: float = S
     spatial post-filter does the same job); invalid pixels stay invalid."""
     valid = depth > 0
     h, w = depth.shape
+    depth = depth.astype(np.float32, copy=False)
     pad = np.pad(depth, radius)
-    total = np.zeros_like(depth, dtype=np.float32)
-    count = np.zeros_like(depth, dtype=np.float32)
+    total = np.zeros((h, w), dtype=np.float32)
+    count = np.zeros((h, w), dtype=np.float32)
+    near = np.empty((h, w), dtype=bool)
+    diff = np.empty((h, w), dtype=np.float32)
+    jump32 = np.float32(jump)
     for dv in range(2 * radius + 1):
         for du in range(2 * radius + 1):
             other = pad[dv:dv + h, du:du + w]
-            near = (other > 0) & (np.abs(other - depth) < jump)
-            total += np.where(near, other, 0.0)
+            # An invalid neighbour (0) is never within ``jump`` of a valid depth (>= the sensor's
+            # minimum range), so one comparison tells both.
+            np.subtract(other, depth, out=diff)
+            np.abs(diff, out=diff)
+            np.less(diff, jump32, out=near)
+            total += other * near
             count += near
-    return np.where(valid, total / np.maximum(count, 1.0), 0.0).astype(np.float32)
+    return np.where(valid, total / np.maximum(count, np.float32(1.0)), np.float32(0.0)).astype(np.float32)
 
 
 def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
