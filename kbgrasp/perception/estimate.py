@@ -76,6 +76,7 @@ BOARD_RIM = 0.015  # [m] and by this at the top's own level (within BOARD_RIM_DE
 BOARD_RIM_DEPTH = 0.005  # [m]
 MAX_MIRRORED = 1.8  # a mirrored T more than this times the top's is a plane misplaced, not a rounded side
 MAX_REFINE_DEG = 4.0  # [deg] the blade faces' line turns the top band's by less, or is not taken
+ROUNDED_SHARE = 0.97  # and whose top band spans less of the way to the far rim than this
 ROUNDED_SPREAD = 0.00115  # [m] a side seen whose points spread wider across the axis (quartiles) is rounded
 TIP_ZONE = 0.005  # [m] the tip's last points: a front face if they span more than FRONT_FACE in height
 FRONT_FACE = 0.015  # [m]
@@ -354,13 +355,16 @@ def _thickness(side: np.ndarray, top: np.ndarray, frames: list[Frame], at: np.nd
         rim = float(np.percentile(top, 99))
     seen = pos if len(pos) >= len(neg) else -neg
     spread = float(np.percentile(seen, 75) - np.percentile(seen, 25)) if len(seen) >= MIN_FACE_POINTS else 0.0
-    diag["face_spread"] = spread
+    # How much of the way from the seen side to the far rim the top band spans: all of it on a
+    # flat top (its near rim is the side face), less where a rounded side bulges out past it.
+    share = float(np.percentile(top, 99) - np.percentile(top, 1)) / max(abs(face - rim), 1e-6)
+    diag.update(face_spread=spread, top_share=share)
     from_top = abs(face - rim) + _dropped_width(frames, at)
     mirrored = 2.0 * abs(face - plane) if plane is not None else 0.0
-    if spread > ROUNDED_SPREAD and from_top < mirrored < MAX_MIRRORED * from_top:
+    if spread > ROUNDED_SPREAD and share < ROUNDED_SHARE and from_top < mirrored < MAX_MIRRORED * from_top:
         # A rounded side (an oval or round section: its points spread across the axis, a flat
-        # face's do not): the top's far rim lies inside the handle's widest point; the seen
-        # side's widest point mirrored in the plane instead.
+        # face's do not, and it bulges past the top band): the top's far rim lies inside the
+        # handle's widest point; the seen side's widest point mirrored in the plane instead.
         diag["thickness_from"] = "one face and the plane"
         return mirrored
     diag["thickness_from"] = "one face and the top"
