@@ -66,7 +66,7 @@ MIN_FACE_POINTS = 20  # a side face seen by fewer points is not seen
 BUTT_ZONE = 0.03  # [m] the points this near the butt place it
 BUTT_PERCENTILE = 2.0
 END_FACING = 0.5  # cos 60 deg: a camera this square on to the handle's end sees its end face
-BOARD_CELL = 0.004  # [m] the height map's cell for wide tops
+BOARD_CELL = 0.006  # [m] the height map's cell for wide tops
 LEVEL_STEP = 0.003  # [m] neighbouring cells of one level top differ by less
 MIN_BOARD_TOP = 0.01  # [m] a wide top lower than this is not looked for
 WIDE_TOP = 0.05  # [m] a disk this wide fits in a board's top (8 cm), in no knife's (<= 3 cm) or foam half (4 cm)
@@ -130,14 +130,21 @@ class PerceptionFailure:
     stage = "perception"
 
 
-def smooth_depth(depth: np.ndarray, radius: int = SMOOTH_RADIUS, jump: float = SMOOTH_JUMP) -> np.ndarray:
+def smooth_depth(depth: np.ndarray, radius: int = SMOOTH_RADIUS, jump: float = SMOOTH_JUMP,
+                 at: np.ndarray | None = None) -> np.ndarray:
     """An edge-preserving spatial filter: each valid pixel becomes the mean of the valid pixels
     of its (2r+1)^2 neighbourhood whose depth is within ``jump`` of its own (a stereo camera's
-    spatial post-filter does the same job); invalid pixels stay invalid."""
+    spatial post-filter does the same job); invalid pixels stay invalid. ``at`` (a mask): only
+    those pixels are filtered (the others are 0); each is what the whole image's filter gives."""
     valid = depth > 0
     h, w = depth.shape
     depth = depth.astype(np.float32, copy=False)
     pad = np.pad(depth, radius)
+    if at is not None:
+        v, u = np.nonzero(at & valid)
+        out = np.zeros((h, w), dtype=np.float32)
+        out[v, u] = _smooth_at(depth, v, u, radius, jump)
+        return out
     total = np.zeros((h, w), dtype=np.float32)
     count = np.zeros((h, w), dtype=np.float32)
     near = np.empty((h, w), dtype=bool)
@@ -156,6 +163,27 @@ def smooth_depth(depth: np.ndarray, radius: int = SMOOTH_RADIUS, jump: float = S
     return np.where(valid, total / np.maximum(count, np.float32(1.0)), np.float32(0.0)).astype(np.float32)
 
 
+def _smooth_at(depth: np.ndarray, v: np.ndarray, u: np.ndarray, radius: int = SMOOTH_RADIUS,
+               jump: float = SMOOTH_JUMP) -> np.ndarray:
+    """:func:`smooth_depth` at the valid pixels (v, u) only, as a vector (the same values)."""
+    h, w = depth.shape
+    depth = depth.astype(np.float32, copy=False)
+    flat = np.pad(depth, radius).ravel()
+    stride = w + 2 * radius
+    centre = (v + radius) * stride + (u + radius)
+    own = flat[centre]
+    total = np.zeros(len(own), dtype=np.float32)
+    count = np.zeros(len(own), dtype=np.float32)
+    jump32 = np.float32(jump)
+    for dv in range(-radius, radius + 1):
+        for du in range(-radius, radius + 1):
+            other = flat[centre + (dv * stride + du)]
+            near = np.abs(other - own) < jump32  # an invalid neighbour (0) is never near
+            total += other * near
+            count += near
+    return total / np.maximum(count, np.float32(1.0))
+
+
 def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Points above the table and off the robot, with each point's depth RMS [m] and the
     index of the frame (camera) that saw it."""
@@ -163,15 +191,22 @@ def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarra
     for index, frame in enumerate(frames):
         if frame.depth.size == 0:
             continue
-        frame = Frame(frame.mount, smooth_depth(frame.depth), frame.origin)
-        # Heights first, on the whole window (cheap); the points only where something stands.
+        # Heights first, on the whole window (cheap); the filter and the points only where
+        # something may stand: the raw height within 3 sigma of the threshold (the filter
+        # moves a pixel by far less; the table's pixels, most of a window, are left out).
         rays = frame.rays()
-        height = frame.mount.world_from_camera[2, 3] + frame.depth * rays[..., 2]
-        sigma = frame.mount.sensor.depth_rms(frame.depth)
-        above = frame.valid & (height > 3.0 * sigma + TABLE_MARGIN) & (height < MAX_OBJECT_Z)
-        clouds.append(point_cloud(frame, above))
+        cam_pos = frame.mount.world_from_camera[:3, 3]
+        raw = np.float32(cam_pos[2]) + frame.depth * rays[..., 2]
+        may = frame.valid & (raw > TABLE_MARGIN) & (raw < MAX_OBJECT_Z + 0.05)
+        v, u = np.nonzero(may)
+        z = _smooth_at(frame.depth, v, u).astype(np.float64)
+        ray = rays[v, u].astype(np.float64)
+        height = cam_pos[2] + z * ray[:, 2]
+        sigma = frame.mount.sensor.depth_rms(z)
+        above = (height > 3.0 * sigma + TABLE_MARGIN) & (height < MAX_OBJECT_Z)
+        clouds.append(cam_pos + z[above, None] * ray[above])
         sigmas.append(sigma[above])
-        cams.append(np.full(len(sigmas[-1]), index, dtype=np.int64))
+        cams.append(np.full(int(above.sum()), index, dtype=np.int64))
     if not clouds:
         return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
     pts, sigma, cam = np.concatenate(clouds), np.concatenate(sigmas).astype(np.float64), np.concatenate(cams)
@@ -384,10 +419,9 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
         return PerceptionFailure(f"no object on the table in view but a wide box ({len(pts)} points beside it)", diag)
     n, labels = _clusters(pts)
     best, best_top, highest = -1, -np.inf, 0.0
-    for label in range(n):
+    sizes = np.bincount(labels, minlength=n)
+    for label in np.flatnonzero(sizes >= MIN_POINTS):  # the noise's many small clusters never scanned
         member = labels == label
-        if member.sum() < MIN_POINTS:
-            continue
         z = pts[member, 2]
         top = float(np.percentile(z, 98))
         highest = max(highest, top)

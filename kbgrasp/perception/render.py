@@ -14,7 +14,7 @@ then makes it a stereo camera's depth, all from one seeded generator:
 Cost (docs/perception.md, "Cost"): a software renderer (Mesa's llvmpipe) pays for every
 pixel, so only the window of the full-resolution image where something stands on the table
 is drawn at full resolution: a pass at 1/4 resolution over the first camera's frame finds it
-(points above the table, off the robot, from the exact depth; their box grown by 3 cm), the
+(points above the table, off the robot, from the exact depth; their box grown by 2 cm), the
 box projected into each camera gives its window, and the window is drawn with the camera's
 frustum narrowed to it. Its pixels are the full image's pixels (tested); the
 pixels outside it hold only the table, the floor and the robot, which perception removes
@@ -39,9 +39,9 @@ from kbgrasp.sim.cameras import CAMERAS, CameraMount
 from kbgrasp.perception.known import off_robot, on_table
 from kbgrasp.sim.scene import BOARD_GEOM
 
-COARSE = 4  # the finding pass draws one pixel per COARSE x COARSE
-WINDOW_MARGIN = 16  # [px] around the projected box of what the finding pass saw
-FIND_GROW = 0.03  # [m] that box grown by this (what one camera sees of an object, the other may see more of)
+COARSE = 8  # the finding pass draws one pixel per COARSE x COARSE
+WINDOW_MARGIN = 8  # [px] around the projected box of what the finding pass saw
+FIND_GROW = 0.02  # [m] that box grown by this (what one camera sees of an object, the other may see more of)
 FIND_HEIGHT = 0.004  # [m] above the table: something stands there
 FIND_MAX_HEIGHT = 0.40  # [m]
 BOARD_RESTS = 0.002  # [m] a board whose bottom is no higher lies on the table
@@ -79,6 +79,12 @@ class Frame:
 _GL: list = []  # one GL context for every rig of this process
 
 
+def _abstract_scene(model: mujoco.MjModel) -> mujoco.MjvScene:
+    """MuJoCo's abstract scene for ``model``, room for every geom it can draw (its cost grows
+    with ``maxgeom``: 2000 cost 10-18 ms a scene, as much as a perception's rendering)."""
+    return mujoco.MjvScene(model, maxgeom=2 * model.ngeom + 64)
+
+
 def _gl_context(width: int, height: int):
     if not _GL:
         from mujoco.rendering.classic import gl_context
@@ -108,7 +114,7 @@ class CameraRig:
             quality.offsamples, quality.shadowsize = saved
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
         self.context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
-        self.scene = mujoco.MjvScene(model, maxgeom=2000)
+        self.scene = _abstract_scene(model)
         self.option = mujoco.MjvOption()
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
@@ -135,7 +141,7 @@ class CameraRig:
                     or not np.array_equal(old.mesh_face[f0:f0 + fn], model.mesh_face[g0:g0 + gn]):
                 mujoco.mjr_uploadMesh(model, self.context, i)
         self.model = model
-        self.scene = mujoco.MjvScene(model, maxgeom=2000)
+        self.scene = _abstract_scene(model)  # a fresh one: a kept one changes the depth by ulps
         self._board = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, BOARD_GEOM)
         return True
 
@@ -154,6 +160,8 @@ class CameraRig:
             raise ValueError(f"the scene has no camera {mount.name!r}")
         mujoco.mjv_updateScene(self.model, data, self.option, None, self.camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self.scene)
+        if self.scene.ngeom >= self.scene.maxgeom:
+            raise RuntimeError(f"the perception scene holds {self.scene.maxgeom} geoms, fewer than it draws")
         if self._board_hangs():
             for i in range(self.scene.ngeom):
                 g = self.scene.geoms[i]
