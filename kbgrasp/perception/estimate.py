@@ -66,7 +66,7 @@ MIN_FACE_POINTS = 20  # a side face seen by fewer points is not seen
 BUTT_ZONE = 0.03  # [m] the points this near the butt place it
 BUTT_PERCENTILE = 2.0
 END_FACING = 0.5  # cos 60 deg: a camera this square on to the handle's end sees its end face
-BOARD_CELL = 0.006  # [m] the height map's cell for wide tops
+BOARD_CELL = 0.004  # [m] the height map's cell for wide tops
 LEVEL_STEP = 0.003  # [m] neighbouring cells of one level top differ by less
 MIN_BOARD_TOP = 0.01  # [m] a wide top lower than this is not looked for
 WIDE_TOP = 0.05  # [m] a disk this wide fits in a board's top (8 cm), in no knife's (<= 3 cm) or foam half (4 cm)

@@ -39,7 +39,7 @@ from kbgrasp.sim.cameras import CAMERAS, CameraMount
 from kbgrasp.perception.known import off_robot, on_table
 from kbgrasp.sim.scene import BOARD_GEOM
 
-COARSE = 8  # the finding pass draws one pixel per COARSE x COARSE
+COARSE = 4  # the finding pass draws one pixel per COARSE x COARSE
 WINDOW_MARGIN = 8  # [px] around the projected box of what the finding pass saw
 FIND_GROW = 0.02  # [m] that box grown by this (what one camera sees of an object, the other may see more of)
 FIND_HEIGHT = 0.004  # [m] above the table: something stands there
