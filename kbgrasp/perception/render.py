@@ -14,7 +14,7 @@ then makes it a stereo camera's depth, all from one seeded generator:
 Cost (docs/perception.md, "Cost"): a software renderer (Mesa's llvmpipe) pays for every
 pixel, so only the window of the full-resolution image where something stands on the table
 is drawn at full resolution: a pass at 1/4 resolution over the first camera's frame finds it
-(points above the table, off the robot, from the exact depth; their box grown by 2 cm), the
+(points above the table, off the robot, from the exact depth; their box grown by 3 cm), the
 box projected into each camera gives its window, and the window is drawn with the camera's
 frustum narrowed to it. Its pixels are the full image's pixels (tested); the
 pixels outside it hold only the table, the floor and the robot, which perception removes
@@ -40,8 +40,8 @@ from kbgrasp.perception.known import off_robot, on_table
 from kbgrasp.sim.scene import BOARD_GEOM
 
 COARSE = 4  # the finding pass draws one pixel per COARSE x COARSE
-WINDOW_MARGIN = 8  # [px] around the projected box of what the finding pass saw
-FIND_GROW = 0.02  # [m] that box grown by this (what one camera sees of an object, the other may see more of)
+WINDOW_MARGIN = 16  # [px] around the projected box of what the finding pass saw
+FIND_GROW = 0.03  # [m] that box grown by this (what one camera sees of an object, the other may see more of)
 FIND_HEIGHT = 0.004  # [m] above the table: something stands there
 FIND_MAX_HEIGHT = 0.40  # [m]
 BOARD_RESTS = 0.002  # [m] a board whose bottom is no higher lies on the table
