@@ -111,6 +111,7 @@ class Simulation:
         self._board_touch = int(self.model.sensor(BOARD_TOUCH).adr[0])
         self._wrench = np.zeros(6)
         self._fault_warnings = np.array([int(w) for w in FAULT_WARNINGS])
+        self._warning_counts = self.data.warning.number  # a view: MuJoCo counts into it
         self._elliptic = self.model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
         self.control_steps = max(1, int(round(CONTROL_PERIOD / self.model.opt.timestep)))
 
@@ -198,9 +199,9 @@ class Simulation:
                 **{f"f{i + 1}_speed": v for i, v in enumerate(speed)}}
 
     def _check_faults(self) -> None:
-        if not np.isfinite(self.data.qpos).all():
+        if not np.isfinite(self.data.qpos.sum()):  # a NaN or inf anywhere makes the sum one
             raise StageFailure(self.stage, "simulation fault: NaN in qpos")
-        counts = self.data.warning.number[self._fault_warnings]
+        counts = self._warning_counts[self._fault_warnings]
         if counts.any():
             w = int(self._fault_warnings[np.flatnonzero(counts)[0]])
             raise StageFailure(self.stage, f"simulation fault: MuJoCo warning {mujoco.mjtWarning(w).name}")
@@ -248,7 +249,11 @@ class Simulation:
         return self.data.xpos[self._knife].copy(), self.data.xmat[self._knife].reshape(3, 3).copy()
 
     def knife_in_palm(self) -> tuple[np.ndarray, np.ndarray]:
-        return pose_in_frame(*self.knife_pose(), *self.palm_pose())
+        # Views, not copies: pose_in_frame makes new arrays (the slip monitor calls this
+        # after every control update).
+        data = self.data
+        return pose_in_frame(data.xpos[self._knife], data.xmat[self._knife].reshape(3, 3),
+                             data.site_xpos[self._palm], data.site_xmat[self._palm].reshape(3, 3))
 
     def palm_in_knife(self) -> tuple[np.ndarray, np.ndarray]:
         return pose_in_frame(*self.palm_pose(), *self.knife_pose())

@@ -24,7 +24,8 @@ class JointPath:
 
     def at(self, t: float) -> np.ndarray:
         """Joint targets at time ``t`` [s] since the start of the path."""
-        u = float(min_jerk(t / self.duration)) * (len(self.waypoints) - 1)
+        s = min(max(t / self.duration, 0.0), 1.0)  # min_jerk on a float, without numpy's scalar overhead
+        u = s**3 * (10 - 15 * s + 6 * s**2) * (len(self.waypoints) - 1)
         i = min(int(u), len(self.waypoints) - 2)
         frac = u - i
         return (1 - frac) * self.waypoints[i] + frac * self.waypoints[i + 1]
