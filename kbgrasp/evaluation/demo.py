@@ -102,8 +102,9 @@ def run_demo(out: Path, seed: int = 0, workers: int = 1, size: DemoSize = DEMO_Q
     """The whole pipeline into ``out`` at ``size``; the report's path, or None if the
     collection was interrupted (its finished slots are kept; a rerun resumes).
 
-    The cost is measured as the issue brief asks: wall time x the bare arm's steps/s,
-    measured at the start of the run (:mod:`kbgrasp.robot.yardstick`). ``backend``: where
+    The cost is measured as the issue brief asks: wall time x the bare arm's steps/s
+    (:mod:`kbgrasp.robot.yardstick`), measured at the start and again at the end of the run
+    and averaged (the machine's speed drifts during a run; both figures are reported). ``backend``: where
     collect, replay and evaluate run their trials (:mod:`kbgrasp.workers`)."""
     from kbgrasp.robot.yardstick import bare_arm_steps_per_second
 
@@ -190,13 +191,16 @@ def run_demo(out: Path, seed: int = 0, workers: int = 1, size: DemoSize = DEMO_Q
 
     with KnowledgeBase.open(db, readonly=True) as kb:
         counts = {table: kb.count(table) for table in ("slots", "attempts", "candidates")}
-    cost = {"bare_arm_steps_per_s": bare, "wall_s": steps["total"], "bare_arm_steps": bare * steps["total"],
-            "peak_rss_mb": peak_rss_mb()}
+    bare_end = bare_arm_steps_per_second()
+    bare_start, bare = bare, 0.5 * (bare + bare_end)
+    cost = {"bare_arm_steps_per_s": bare, "bare_arm_steps_per_s_start_end": [bare_start, bare_end],
+            "wall_s": steps["total"], "bare_arm_steps": bare * steps["total"], "peak_rss_mb": peak_rss_mb()}
     info: dict[str, Any] = {"seed": seed, "workers": workers, "backend": backend.kind, "cpus": os.cpu_count(), "size": size.name,
                             "collect_status": collect_status, "paper_collect_status": paper_status,
                             "field_slots": field_slots, "steps_s": steps, "knowledge_base": counts,
                             "cost": cost}
-    say(f"\n{size.name} demo: {cost['wall_s']:.0f} s wall x {bare:,.0f} bare-arm steps/s = "
+    say(f"\n{size.name} demo: {cost['wall_s']:.0f} s wall x {bare:,.0f} bare-arm steps/s (the mean of "
+        f"{bare_start:,.0f} at the start and {bare_end:,.0f} at the end) = "
         f"{cost['bare_arm_steps']:.2e} bare-arm-step equivalents; peak resident memory {cost['peak_rss_mb']:.0f} MB")
     return write_report(out, info, media)
 

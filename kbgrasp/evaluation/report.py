@@ -410,8 +410,11 @@ def _cost_lines(cost: dict[str, float] | None) -> list[str]:
     """The run's cost in bare-arm-step equivalents (wall x the bare arm's steps/s, same run)."""
     if not cost:
         return []
+    ends = cost.get("bare_arm_steps_per_s_start_end")
+    measured = (f"the mean of {ends[0]:,.0f} at the start and {ends[1]:,.0f} at the end of this run" if ends
+                else "measured at the start of this run")
     return [(f"Cost: {cost['wall_s']:.0f} s wall x {cost['bare_arm_steps_per_s']:,.0f} bare-arm steps/s "
-             f"(measured at the start of this run) = {cost['bare_arm_steps']:.2e} bare-arm-step equivalents "
+             f"({measured}) = {cost['bare_arm_steps']:.2e} bare-arm-step equivalents "
              f"(target for the default size: <= 3e7); peak resident memory {cost['peak_rss_mb']:.0f} MB "
              "(target: < 2 GB)."), ""]
 
