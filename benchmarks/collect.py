@@ -204,11 +204,32 @@ def compare_worlds(seed: int, per_knife: int) -> dict:
                 w["sim_s"] += a.result.sim_time
                 w["attempts"] += 1
                 w["successes"] += int(a.result.success)
-                t = w["by_task"].setdefault(slot.task.value, [0.0, 0.0, 0])
-                t[0] += a.result.wall_time
-                t[1] += a.result.sim_time
-                t[2] += 1
+                for part, key in (("by_task", slot.task.value), ("by_stage", f"{slot.task.value} {a.result.stage}"),
+                                  ("by_family", slot.family)):
+                    t = w.setdefault(part, {}).setdefault(key, [0.0, 0.0, 0])
+                    t[0] += a.result.wall_time
+                    t[1] += a.result.sim_time
+                    t[2] += 1
     return out
+
+
+def matched_ratio(c: dict, bare: float) -> dict:
+    """The field/paper ratio per simulated second with the field's attempts weighed by task as the
+    paper's are (the same share of delivery and tool-use attempts), and the ratio of the passing
+    attempts alone (an attempt that fails early spreads its fixed planning cost over less
+    simulated time)."""
+    def per_sim(parts: dict, keys) -> float:
+        wall = sum(parts[k][0] for k in keys if k in parts)
+        sim = sum(parts[k][1] for k in keys if k in parts)
+        return wall / sim * bare if sim else float("nan")
+
+    paper, field = c["paper"], c["field"]
+    share = {t: v[2] / paper["attempts"] for t, v in paper["by_task"].items()}
+    mixed = sum(share[t] * per_sim(field["by_task"], [t]) for t in share)
+    paper_mixed = sum(share[t] * per_sim(paper["by_task"], [t]) for t in share)
+    done = [k for k in set(paper["by_stage"]) | set(field["by_stage"]) if k.endswith(" done")]
+    return {"task_mix_matched": mixed / paper_mixed,
+            "passing_attempts": per_sim(field["by_stage"], done) / per_sim(paper["by_stage"], done)}
 
 
 def main() -> int:
@@ -252,6 +273,15 @@ def main() -> int:
         report["field_over_paper_per_sim_second"] = ratio
         print(f"  field / paper, per simulated second of attempt: {ratio:.2f} (target <= 1.3: "
               f"{'met' if ratio <= 1.3 else 'NOT met'})")
+        for name, w in c.items():
+            for part in ("by_stage", "by_family"):
+                print(f"  {name} {part.replace('_', ' ')}: " + "; ".join(
+                    f"{k} {v[2]} attempts, {v[1] / v[2]:.2f} s simulated each, {v[0] / v[1] * bare:,.0f}/sim s"
+                    for k, v in sorted(w[part].items())))
+        matched = matched_ratio(c, bare)
+        report["field_over_paper_matched"] = matched
+        print(f"  field / paper with the field's attempts weighed by task as the paper's: "
+              f"{matched['task_mix_matched']:.2f}; passing attempts alone: {matched['passing_attempts']:.2f}")
         if args.compare_only:
             if args.json:
                 args.json.write_text(json.dumps(report, indent=2) + "\n")

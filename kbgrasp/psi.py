@@ -62,19 +62,62 @@ def task_code(task: Task) -> np.ndarray:
 # What the build feeds the network as psi^O (``kbgrasp build --pose``; docs/paper-notes.md):
 # "psi", the paper's orientation in the robot base frame; "bearing", the same rotation
 # taken relative to the bearing from the base to the knife's yaw axis (rotating the whole
-# placement about the base's vertical then leaves psi^O unchanged). In the paper's world the
-# bearing is 0 and the two are the same numbers.
-POSE_VARIANTS = ("psi", "bearing")
+# placement about the base's vertical then leaves psi^O unchanged); "position", the paper's
+# orientation followed by the position of the knife's yaw axis on the table, (x, y) [m] in
+# the base frame times POSITION_WEIGHT [1/m] (psi^O then has 6 numbers, psi 26: LAYOUT_POSITION).
+# In the paper's world the bearing is 0 and the position the same for every knife, so the
+# three select the same codes there.
+POSE_VARIANTS = ("psi", "bearing", "position")
+
+# The weight of the position in psi^O [1/m]: lambda * |p - p'| is added in quadrature to the
+# quaternion chord, in eq 1 (layer 3) and in eq 13. Chosen on a validation split of the field
+# world's training placements (kbgrasp.evaluation.pose_weight; docs/paper-notes.md, the last
+# section), never on the Table IV knives.
+POSITION_WEIGHT = 2.0
+POSITION_WIDTH = 2  # (x, y) of the yaw axis; its height is the table's, the same for every knife
+
+SLICE_O_POSITION = slice(SLICE_O.start, SLICE_O.stop + POSITION_WIDTH)
+SLICE_G_POSITION = slice(SLICE_O_POSITION.stop, SLICE_O_POSITION.stop + GRASP_WIDTH)
+PSI_POSITION_WIDTH = PSI_WIDTH + POSITION_WIDTH  # 26
+LAYOUT_POSITION = PsiLayout(SLICE_T, SLICE_D, SLICE_O_POSITION, SLICE_G_POSITION, HAND_QUAT_IN_G,
+                            tuple((task.value, bits) for task, bits in TASK_CODES.items()))
 
 
-def pose_orientation(yaw_deg: float, x: float, y: float, pose: str = "psi") -> np.ndarray:
-    """psi^O of a knife at yaw ``yaw_deg`` whose yaw axis stands at (x, y) [m], for ``pose``.
+def check_pose(pose: str) -> str:
+    """``pose`` if it is a variant of :data:`POSE_VARIANTS`.
 
     Raises:
         ValueError: an unknown pose variant.
     """
-    if pose == "psi":
+    if pose not in POSE_VARIANTS:
+        raise ValueError(f"unknown pose variant {pose!r} (the variants are {', '.join(POSE_VARIANTS)})")
+    return pose
+
+
+def layout_of(pose: str = "psi") -> PsiLayout:
+    """The layout of a row of pose variant ``pose``: LAYOUT (24 columns) or LAYOUT_POSITION (26)."""
+    return LAYOUT_POSITION if check_pose(pose) == "position" else LAYOUT
+
+
+def pose_orientation(yaw_deg: float, x: float, y: float, pose: str = "psi",
+                     weight: float = POSITION_WEIGHT) -> np.ndarray:
+    """psi^O of a knife at yaw ``yaw_deg`` whose yaw axis stands at (x, y) [m], for ``pose``
+    (4 numbers; 6 for "position": the quaternion, then ``weight`` * (x, y)).
+
+    Raises:
+        ValueError: an unknown pose variant.
+    """
+    if check_pose(pose) == "psi":
         return yaw_quat(yaw_deg)
     if pose == "bearing":
         return yaw_quat(yaw_deg - float(np.degrees(np.arctan2(y, x))))
-    raise ValueError(f"unknown pose variant {pose!r} (the variants are {', '.join(POSE_VARIANTS)})")
+    return np.concatenate([yaw_quat(yaw_deg), float(weight) * np.array([x, y], dtype=float)])
+
+
+def variant_row(psi: np.ndarray, yaw_deg: float, x: float, y: float, pose: str = "psi",
+                weight: float = POSITION_WEIGHT) -> np.ndarray:
+    """A 24-D psi row (T, D, O, G) in pose variant ``pose``: its O block replaced by
+    :func:`pose_orientation` (26 numbers for "position"; a copy for every variant)."""
+    psi = np.asarray(psi, dtype=float)
+    o = pose_orientation(yaw_deg, x, y, pose, weight)
+    return np.concatenate([psi[:SLICE_O.start], o, psi[SLICE_O.stop:]])

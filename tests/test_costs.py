@@ -55,7 +55,11 @@ def test_the_yardstick_measures_the_pinned_arm():
 
 def test_sizes_quick_by_default_full_on_request():
     assert FULL.trials() == 3616  # docs/evaluation.md's table (8 methods: 6 + the two ablations)
-    assert FULL.trials(("paper", "field")) == 3616 + 8 * 3 * 36 * 2 and QUICK.trials(("field",), planners=1) == 9 * 24
+    # both worlds: the pose variants (2) join the comparison in each; the field world's trials are the 3
+    # Table IV knives and 3 held-out santoku knives x 36 placements x 2 tasks, run once more at the paper's spot
+    field = (3 + 3) * 36 * 2
+    assert FULL.trials(("paper", "field")) == 3616 + 2 * 216 + (8 + 2) * field + field
+    assert QUICK.trials(("field",), planners=1) == (9 + 2) * (3 + 3) * 4 * 2
     assert QUICK.trials() < FULL.trials() / 10
     assert DEMO_FULL.collect_yaws == tuple(10.0 * i for i in range(36)) and DEMO_FULL.evaluation == FULL
     assert len(DEMO_QUICK.collect_yaws) * 12 == 144 and DEMO_QUICK.evaluation == QUICK

@@ -286,7 +286,7 @@ def test_a_pose_variant_is_queried_and_learned_in_its_own_orientation(table, mon
     from kbgrasp.planner.build import NetworkParameters
     from kbgrasp.sim.scene import Placement
 
-    def bearing(yaw_deg, x, y, pose="psi"):
+    def bearing(yaw_deg, x, y, pose="psi", weight=None):
         assert pose == "bearing"
         return layout.yaw_quat(yaw_deg - np.degrees(np.arctan2(y, x)))
 

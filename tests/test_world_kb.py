@@ -122,7 +122,7 @@ def test_pose_variants():
     x, y = 0.6 * np.cos(np.radians(30.0)), 0.6 * np.sin(np.radians(30.0))
     np.testing.assert_allclose(pose_orientation(30.0, x, y, "bearing"), yaw_quat(0.0), atol=1e-12)
     with pytest.raises(ValueError, match="unknown pose variant"):
-        pose_orientation(0.0, 0.7, 0.0, "position")
+        pose_orientation(0.0, 0.7, 0.0, "elevation")
 
 
 def test_field_board_lies_on_the_table_and_always_collides():

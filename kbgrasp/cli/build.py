@@ -8,6 +8,7 @@ from kbgrasp.cli.options import add_db
 from kbgrasp.errors import UserError
 from kbgrasp.planner.build import DEFAULT_NAME, NetworkParameters, build_codebook
 from kbgrasp.knowledge.store import KnowledgeBase
+from kbgrasp.psi import POSE_VARIANTS, POSITION_WEIGHT
 
 
 def _pair(text: str) -> tuple[float, float]:
@@ -41,10 +42,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                ("grasp", "G units", d.grasp_delta)):
         parser.add_argument(f"--{layer}-delta", type=_pair, default=value, metavar="MAX,MIN",
                             help=f"{layer} layer growth thresholds [{unit}] (default: {value[0]:g},{value[1]:g})")
-    parser.add_argument("--pose", choices=("psi", "bearing"), default="psi",
+    parser.add_argument("--pose", choices=POSE_VARIANTS, default="psi",
                         help="what psi^O is: psi, the knife's orientation in the base frame (the paper's); "
-                             "bearing, the orientation relative to the bearing from the base to the knife "
-                             "(the same in the paper's world; docs/paper-notes.md) (default: psi)")
+                             "bearing, the orientation relative to the bearing from the base to the knife; "
+                             f"position, the orientation and the knife's (x, y) on the table x {POSITION_WEIGHT:g}/m "
+                             "(bearing and position: the same codes in the paper's world; docs/paper-notes.md) "
+                             "(default: psi)")
     parser.add_argument("--start", choices=("2^K", "one"), default="2^K",
                         help="initial neurons of every group: eq 10's 2^K rule, or one neuron grown progressively "
                              "(the Fig. 5 caption) (default: 2^K)")

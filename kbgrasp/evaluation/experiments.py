@@ -204,17 +204,21 @@ def comparison_queries(sizes: Sizes) -> list[Query]:
     return [Query(k, float(y), t) for k in sizes.knives for y in sizes.yaws for t in sizes.tasks]
 
 
-def comparison_planners(codebook: Codebook, table: Any, seed: int) -> dict[str, Any]:
-    """Every method of the comparison, fitted on ``table`` (ours on copies of ``codebook``),
-    in the order tables list them."""
+def comparison_planners(codebook: Codebook, table: Any, seed: int,
+                        params: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Every method of the comparison, fitted on ``table`` (ours on copies of ``codebook``,
+    queried in the pose variant its stored ``params`` record), in the order tables list them."""
     per_task = baselines.codes_per_task(codebook)
+    pose = {"pose": (params or {}).get("pose", "psi")}
+    if "position_weight" in (params or {}):
+        pose["weight"] = float(params["position_weight"])  # type: ignore[index]
     return {
         NEAREST: baselines.NearestCandidatePlanner().fit(table),
         KMEANS: baselines.KMeansPlanner(per_task, random_state=seed).fit(table),
         KMEDOIDS: baselines.KMedoidsPlanner(per_task, random_state=seed).fit(table),
         RANDOM: baselines.RandomCandidatePlanner(random_state=seed).fit(table),
-        OURS: CodebookPlanner(codebook, learn=False).fit(table),
-        OURS_UPDATES: CodebookPlanner(codebook, learn=True).fit(table),
+        OURS: CodebookPlanner(codebook, learn=False, **pose).fit(table),
+        OURS_UPDATES: CodebookPlanner(codebook, learn=True, **pose).fit(table),
     }
 
 
@@ -247,7 +251,7 @@ def comparison_experiments(codebook: Codebook, table: Any, queries: list[Query],
     pose variant of ``variants`` (with the stored codebook's ``params``), then each user's
     (name, planner class), built afresh (:func:`kbgrasp.planner.interface.make_planner`) and
     fitted on ``table``."""
-    planners = comparison_planners(codebook, table, seed)
+    planners = comparison_planners(codebook, table, seed, params)
     if ablations:
         planners[YAW_ONLY] = baselines.NearestYawPlanner().fit(table)
         planners[DIMS_ONLY] = baselines.NearestDimsPlanner().fit(table)
@@ -516,8 +520,15 @@ def evaluate(kb: KnowledgeBase, sizes: Sizes = Sizes(), seed: int = 0, executor:
             compared = comparison_experiments(w_codebook, w_table, queries, seed, ablations, users, variants,
                                               w_params)
             experiments += compared
+        families = None
+        if world == "paper" and "field" in worlds and OURS in {e.name for e in compared}:
+            # the family rows' paper-world cells: ours on the field world's family knives at the paper's spot
+            ours_planner = next(e.planner for e in compared if e.name == OURS)
+            families = Experiment(world_runs.FAMILY_EXPERIMENT, "families",
+                                  world_runs.paper_family_queries(sizes, seed), ours_planner)
+            experiments.append(families)
         runs.append(world_runs.WorldRun(world, compared, {"path": str(world_kb.path), "candidates": len(w_table)},
-                                        _codebook_info(w_codebook, codebook_name, w_params)))
+                                        _codebook_info(w_codebook, codebook_name, w_params), families))
     if table is None:
         table, codebook, params = w_table, w_codebook, w_params
     total = sum(len(e.queries) for e in experiments)
@@ -531,6 +542,7 @@ def evaluate(kb: KnowledgeBase, sizes: Sizes = Sizes(), seed: int = 0, executor:
     if tuple(worlds) != ("paper",):
         side_by_side = {r.world: world_runs.world_comparison(r) for r in runs}
         elsewhere = {id(e) for r in runs if r.world != "paper" for e in r.experiments}
+        elsewhere |= {id(r.families) for r in runs if r.families is not None}  # reported with the worlds
         experiments = [e for e in experiments if id(e) not in elsewhere]  # the paper's world's, as before
     rows = {e.name: [trial_row(t, e.perceive(t.query) if e.perceive else None) for t in e.trials]
             for e in experiments}
@@ -562,6 +574,7 @@ def evaluate(kb: KnowledgeBase, sizes: Sizes = Sizes(), seed: int = 0, executor:
     trial_wall = sum(r["wall_time"] for v in rows.values() for r in v)
     trial_wall += sum(r["wall_time"] for world, w in (side_by_side or {}).items() if world != "paper"
                       for v in w["trials"].values() for r in v)
+    trial_wall += sum(r["wall_time"] for w in (side_by_side or {}).values() for r in w.get("family_trials", []))
     result["timing"] = {"wall_s": wall, "trials": total, "trial_wall_sum_s": trial_wall,
                         "workers": getattr(executor, "_max_workers", 1),
                         "growth_warnings": sum(issubclass(w.category, GrowthCapWarning) for w in caught),

@@ -111,6 +111,24 @@ def world_table(worlds: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def family_table(worlds: dict[str, dict[str, Any]]) -> str:
+    """Markdown: one row per knife family, ours (no updates) in each world's column, then every
+    method that chooses by the pose pooled (where the world's own trials have families); empty
+    when no world has family rows."""
+    with_families = {w: v["families"] for w, v in worlds.items() if v.get("families")}
+    if not with_families:
+        return ""
+    names = sorted({f for v in with_families.values() for part in ("ours", "pooled") for f in (v[part] or {})})
+    columns = [(w, "ours") for w in with_families] + [(w, "pooled") for w, v in with_families.items() if v["pooled"]]
+    head = [f"{w} world, ours (no updates)" if part == "ours" else f"{w} world, every method but random, pooled"
+            for w, part in columns]
+    lines = ["| knife family | " + " | ".join(head) + " |", "|---|" + "---|" * len(columns)]
+    for name in names:
+        lines.append(f"| {name} | " + " | ".join(world_cell((with_families[w][part] or {}).get(name))
+                                                 for w, part in columns) + " |")
+    return "\n".join(lines)
+
+
 def factor_table(factors: dict[str, Any]) -> str:
     """Markdown: success per level of each factor (pooled over the methods), decisive factor first."""
     lines = ["| factor | level | success | spread |", "|---|---|---|---:|"]
@@ -136,6 +154,14 @@ def worlds_section(result: dict[str, Any], heading: str = "###") -> list[str]:
            ("Every method on each world's trials (" + ", ".join(f"{w}: {n} per method" for w, n in trials.items())
             + "), each from the knowledge base of that world; successes/trials = rate [95 % Wilson]; failures "
               "by stage."), "", world_table(worlds), ""]
+    families = family_table(worlds)
+    if families:
+        paper_cell = ("; in the paper world's column the same knives (dims, family, shape seed and yaw of the field "
+                      "world's evaluation placements) stand on the paper's spot and ours plans from the paper world's "
+                      "knowledge base, which holds paper-shaped knives only" if "families" in worlds.get("paper", {})
+                      else "")
+        out += ["Success by knife family (hidden from every planner; the held-out family was never collected"
+                + paper_cell + "):", "", families, ""]
     for w, v in worlds.items():
         out += [decisive_sentence(w, v), "", f"Success by factor in the {w} world (pooled over "
                 f"{len(v['factors']['pooled_over'])} methods, the random candidate left out):", "",

@@ -14,6 +14,12 @@ from kbgrasp.tasks import Task
 # Methods of the comparison: nearest candidate, k-means, k-medoids, random candidate, ours
 # without and with updates, and the two ablations (nearest by yaw only, by dims only).
 COMPARISON_METHODS = 8
+# Our codebook in the build's pose variants besides psi (bearing, position: kbgrasp.psi.POSE_VARIANTS),
+# which join the comparison when it runs in more than the paper's world.
+POSE_VARIANT_METHODS = 2
+# Knives of the held-out family (santoku) the field world's evaluation adds, field_placements each
+# (kbgrasp.world.evaluation_placements' default; a module constant, so the sizes' JSON is what it was).
+FIELD_HELD_OUT = 3
 
 
 @dataclass(frozen=True)
@@ -57,8 +63,12 @@ class Sizes:
 
     def trials(self, worlds: tuple[str, ...] = ("paper",), planners: int = 0) -> int:
         """How many trials an evaluation of these sizes runs (``plan`` makes them) in
-        ``worlds``, with ``planners`` user planners beside ours."""
-        methods = COMPARISON_METHODS + planners
+        ``worlds``, with ``planners`` user planners beside ours. With more than the paper's
+        world the comparison adds the pose variants, and the paper world ours on the field
+        world's family knives at its spot (the family rows)."""
+        side_by_side = tuple(worlds) != ("paper",)
+        methods = COMPARISON_METHODS + planners + (POSE_VARIANT_METHODS if side_by_side else 0)
+        field_trials = (len(self.knives) + FIELD_HELD_OUT) * self.field_placements * len(self.tasks)
         queries = len(self.knives) * len(self.yaws) * len(self.tasks)
         robust = len(self.knives) * len(self.yaws[::self.robust_stride]) * len(self.tasks)
         sweep = 2 * self.sweep_knives * self.sweep_yaws * len(self.tasks)
@@ -67,7 +77,9 @@ class Sizes:
             total += methods * queries + queries + sweep + (2 + len(self.frictions)) * robust \
                 + self.curve_orders * queries
         if "field" in worlds:
-            total += methods * len(self.knives) * self.field_placements * len(self.tasks)
+            total += methods * field_trials
+            if "paper" in worlds:
+                total += field_trials
         return total
 
 

@@ -10,8 +10,13 @@ with its 95 % Wilson interval and the failures by stage (:func:`world_comparison
 
 :func:`success_factors` says from the trials which observable factor of the pose decides
 success: the rate per level of each factor (the knife face toward the robot, the task,
-the distance and the bearing from the base, the yaw, the knife), pooled over the methods
-that choose by the pose, and the factor whose levels differ most.
+the distance and the bearing from the base, the yaw, the knife, its family), pooled over the
+methods that choose by the pose, and the factor whose levels differ most.
+
+:func:`family_rows` gives success per knife family (issue 12) in each world: in the field
+world ours and the pooled methods on the world's own trials; in the paper world, whose trials
+are all of the paper shape, ours on the field world's evaluation knives (family, shape seed
+and yaw) standing on the paper's spot (:func:`paper_family_queries`).
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ from kbgrasp.evaluation.experiments import (
     summarize,
     trial_row,
 )
-from kbgrasp.evaluation.sizes import WORLDS, Sizes, check_worlds, field_world, parse_worlds
+from kbgrasp.evaluation.sizes import FIELD_HELD_OUT, WORLDS, Sizes, check_worlds, field_world, parse_worlds
 from kbgrasp.planner.replay import Query
 
 def paper_queries(sizes: Sizes, seed: int) -> list[Query]:
@@ -45,11 +50,59 @@ def paper_queries(sizes: Sizes, seed: int) -> list[Query]:
 def field_queries(sizes: Sizes, seed: int) -> list[Query]:
     """The field world's held-out evaluation placements (:mod:`kbgrasp.world`)."""
     world = field_world()
-    placements = world.evaluation_placements(seed, knives=sizes.knives, per_knife=sizes.field_placements)
+    placements = world.evaluation_placements(seed, knives=sizes.knives, per_knife=sizes.field_placements,
+                                             held_out=FIELD_HELD_OUT)
     return [Query.at(placement, task) for placement in placements for task in sizes.tasks]
 
 
 SOURCES: dict[str, Callable[[Sizes, int], list[Query]]] = {"paper": paper_queries, "field": field_queries}
+
+
+# -- knife families in both worlds (issue 12) ---------------------------------------------------------
+
+FAMILY_EXPERIMENT = "ours, no updates: the field world's family knives at the paper's spot"
+
+
+def paper_family_queries(sizes: Sizes, seed: int) -> list[Query]:
+    """The paper world's cells of the family rows: every knife of the field world's
+    evaluation (the same dims, family and shape seed, the held-out santoku's too) standing
+    on the paper's spot, 0.70 m straight ahead, at its field placement's yaw, both tasks.
+    Only the place differs from the field world's trial (and the board, which hangs above
+    the foam as in the paper's world); the planner is the paper world's, whose knowledge
+    base holds paper-shaped knives only."""
+    from kbgrasp.sim.scene import Placement
+
+    placements = field_world().evaluation_placements(seed, knives=sizes.knives, per_knife=sizes.field_placements,
+                                                     held_out=FIELD_HELD_OUT)
+    return [Query.at(Placement(p.knife, p.yaw_deg, family=p.family, shape_seed=p.shape_seed), task)
+            for p in placements for task in sizes.tasks]
+
+
+def family_of(row: Mapping[str, Any]) -> str:
+    """A trial row's family label: the family, "(held out)" for one collection never saw."""
+    name = row.get("family", "paper")
+    return f"{name} (held out)" if row.get("held_out_family") else name
+
+
+def by_family(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Rate [95 % Wilson] and failures by stage per family of ``rows``, families sorted by name."""
+    groups: dict[str, list] = {}
+    for r in rows:
+        groups.setdefault(family_of(r), []).append(r)
+    return {name: summarize(groups[name]) for name in sorted(groups)}
+
+
+def family_rows(comparison_rows: Mapping[str, Sequence[Mapping[str, Any]]],
+                family_trials: Sequence[Mapping[str, Any]] | None = None,
+                skip: Sequence[str] = (RANDOM,)) -> dict[str, Any]:
+    """One world's family cells: ours (no updates) per family, and every method that chooses
+    by the pose pooled; in the paper world (``family_trials``) ours on the family knives at
+    the paper's spot, since the paper world's own trials are all of the paper shape."""
+    if family_trials is not None:
+        return {"ours": by_family(family_trials), "pooled": None, "trials": "family knives at the paper's spot"}
+    pooled = [r for name, rs in comparison_rows.items() if name not in skip for r in rs]
+    return {"ours": by_family(comparison_rows.get(OURS, [])), "pooled": by_family(pooled),
+            "trials": "the world's own comparison trials"}
 
 
 @dataclass
@@ -60,22 +113,39 @@ class WorldRun:
     experiments: list[Experiment]
     knowledge_base: dict[str, Any]
     codebook: dict[str, Any]
+    families: Experiment | None = None  # the paper world: ours on the field world's family knives (FAMILY_EXPERIMENT)
 
 
 def pose_row(trial: Any) -> dict[str, Any]:
     """A trial row with the pose the planner was told and the side the robot faces."""
     q = trial.query
     row = trial_row(trial)
-    row.update({"x": q.x, "y": q.y, "robot_facing_side": q.placement.robot_facing_side(q.placement.axis_xy)})
+    p = q.placement
+    row.update({"x": q.x, "y": q.y, "robot_facing_side": p.robot_facing_side(p.axis_xy),
+                "family": p.family, "shape_seed": int(p.shape_seed),
+                "held_out_family": p.family == _held_out_family()})
     return row
+
+
+def _held_out_family() -> str:
+    from kbgrasp.knife.families import HELD_OUT_FAMILY
+
+    return HELD_OUT_FAMILY
 
 
 def world_comparison(run: WorldRun) -> dict[str, Any]:
     """A world's comparison as JSON: summaries, rows with poses, and what decides success."""
     rows = {e.name: [pose_row(t) for t in e.trials] for e in run.experiments}
     summaries = {name: summarize(r) for name, r in rows.items()}
-    return {"knowledge_base": run.knowledge_base, "codebook": run.codebook, "comparison": summaries,
-            "equal": methods_equal(summaries), "factors": success_factors(rows), "trials": rows}
+    out = {"knowledge_base": run.knowledge_base, "codebook": run.codebook, "comparison": summaries,
+           "equal": methods_equal(summaries), "factors": success_factors(rows), "trials": rows}
+    if run.families is not None:
+        family_trials = [pose_row(t) for t in run.families.trials]
+        out["families"] = family_rows(rows, family_trials)
+        out["family_trials"] = family_trials
+    elif any(r.get("family", "paper") != "paper" for rs in rows.values() for r in rs):
+        out["families"] = family_rows(rows)
+    return out
 
 
 # -- what decides success ------------------------------------------------------------------------
@@ -142,6 +212,7 @@ def success_factors(rows_by_method: Mapping[str, Sequence[Mapping[str, Any]]],
         "bearing from the base": _bins(bearing, _quantile_edges(bearing, 3, 0), " deg"),
         "yaw": _bins([r["yaw_deg"] % 360 for r in rows], [90.0, 180.0, 270.0], " deg"),
         "knife": [r["name"] for r in rows],
+        "knife family": [family_of(r) for r in rows],
     }
     factors: dict[str, Any] = {}
     for factor, labels in levels.items():
@@ -188,4 +259,5 @@ def method_order(names: Sequence[str]) -> list[str]:
 
 
 __all__ = ["WORLDS", "parse_worlds", "check_worlds", "field_world", "SOURCES", "WorldRun", "world_comparison",
-           "methods_equal", "success_factors", "decisive_sentence", "method_order", "OURS"]
+           "methods_equal", "success_factors", "decisive_sentence", "method_order", "OURS", "FAMILY_EXPERIMENT",
+           "paper_family_queries", "by_family", "family_rows", "family_of"]

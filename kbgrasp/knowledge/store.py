@@ -60,7 +60,7 @@ from kbgrasp.errors import UserError, os_cause, shown
 from kbgrasp.files import check_output, write_atomic
 from kbgrasp.knowledge import dbfile
 from kbgrasp.knowledge.dbfile import APPLICATION, SCHEMA_VERSION, KnowledgeBaseError
-from kbgrasp.psi import GRASP_FIELDS, LAYOUT, PSI_WIDTH, TASK_BITS
+from kbgrasp.psi import GRASP_FIELDS, PSI_WIDTH, TASK_BITS, layout_of
 
 T = TypeVar("T")
 
@@ -509,7 +509,7 @@ class KnowledgeBase:
             params = json.loads(parameters)
             if not isinstance(params, dict):
                 raise ValueError("its parameters are not a JSON object")
-            return Codebook.from_bytes(bytes(data), LAYOUT), params
+            return Codebook.from_bytes(bytes(data), layout_of(params.get("pose", "psi"))), params
         except Exception as exc:  # noqa: BLE001 - numpy/zipfile raise many types for damaged bytes
             raise dbfile.damaged(self.path, f"codebook {name!r} does not decode: {type(exc).__name__}: "
                                             f"{str(exc)[:120]}; rebuild it with kbgrasp build") from None

@@ -8,9 +8,11 @@ import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 
+import numpy as np
+
 from kbgrasp.errors import UserError
 from kbgrasp.knowledge.store import KnowledgeBase, check_one_mujoco
-from kbgrasp.psi import LAYOUT, SLICE_O, pose_orientation
+from kbgrasp.psi import POSITION_WEIGHT, check_pose, layout_of, variant_row
 from kbgrasp.som import Codebook, GrowthCapWarning, LayeredNetwork
 
 DEFAULT_NAME = "som"
@@ -30,8 +32,9 @@ class NetworkParameters:
     log_base: float = 2.0
     update: str = "rebuild"  # how an update re-runs a changed branch (docs/paper-notes.md, "Codebook update")
 
-    def network(self) -> LayeredNetwork:
-        return LayeredNetwork(LAYOUT, n_iter=self.n_iter, sigma_h0=self.sigma_h0, sigma_k=self.sigma_k,
+    def network(self, pose: str = "psi") -> LayeredNetwork:
+        """The network for rows of pose variant ``pose`` (its layout: :func:`kbgrasp.psi.layout_of`)."""
+        return LayeredNetwork(layout_of(pose), n_iter=self.n_iter, sigma_h0=self.sigma_h0, sigma_k=self.sigma_k,
                               dims_delta=self.dims_delta, quat_delta=self.quat_delta, grasp_delta=self.grasp_delta,
                               start=self.start, log_base=self.log_base, update=self.update)
 
@@ -53,17 +56,18 @@ class BuildSummary:
     budget: dict | None = None  # the --codes search: target, delta scale, builds tried
 
 
-def training_rows(table, pose: str = "psi"):
+def training_rows(table, pose: str = "psi", weight: float | None = None):
     """The rows the network is fitted on: psi itself (``pose="psi"``, the paper's), or psi
-    with its O block taken relative to the bearing of each knife (``"bearing"``,
-    :func:`kbgrasp.psi.pose_orientation`)."""
+    in another pose variant (:func:`kbgrasp.psi.variant_row`): its O block taken relative to
+    the bearing of each knife (``"bearing"``), or followed by the knife's position times
+    ``weight`` [1/m] (``"position"``, 26 columns; default :data:`kbgrasp.psi.POSITION_WEIGHT`)."""
+    check_pose(pose)
     if pose == "psi":
         return table.psi
-    rows = table.psi.copy()
-    for i, (yaw, (x, y)) in enumerate(zip(table.yaw_deg, table.axis_xy)):
-        rows[i, SLICE_O] = pose_orientation(float(yaw), float(x), float(y), pose)
-    return rows
-
+    w = POSITION_WEIGHT if weight is None else float(weight)
+    rows = [variant_row(row, float(yaw), float(x), float(y), pose, w)
+            for row, yaw, (x, y) in zip(table.psi, table.yaw_deg, table.axis_xy)]
+    return np.array(rows, dtype=float).reshape(len(table.psi), layout_of(pose).width)
 
 
 # The code budget (``kbgrasp build --codes N``) is reached through one knob: layers 3 and 4
@@ -144,7 +148,8 @@ def build_codebook(kb: KnowledgeBase, params: NetworkParameters = NetworkParamet
                    allow_mixed_mujoco: bool = False) -> tuple[Codebook, BuildSummary]:
     """Fit the network on every candidate of ``kb`` and store the codebook as ``name``;
     ``pose`` picks psi^O (:data:`kbgrasp.psi.POSE_VARIANTS`; a codebook of another variant
-    than "psi" records it in its parameters, and its queries must be given the same way).
+    than "psi" records it in its parameters, "position" its weight too, and its queries must
+    be given the same way: :class:`kbgrasp.planner.ours.CodebookPlanner` with ``pose``).
 
     ``n_codes``: a code budget, met exactly through :func:`fit_to_budget` (the stored
     parameters are the scaled ones) or refused.
@@ -164,13 +169,15 @@ def build_codebook(kb: KnowledgeBase, params: NetworkParameters = NetworkParamet
         warnings.simplefilter("always", GrowthCapWarning)
         budget = None
         if n_codes is None:
-            network = params.network().fit(rows)
+            network = params.network(pose).fit(rows)
         else:
-            network, budget = fit_to_budget(rows, params, n_codes)
+            network, budget = fit_to_budget(rows, params, n_codes, fit=lambda p: p.network(pose).fit(rows))
             params = scaled(params, budget["scale"])
     summary = BuildSummary(len(table), layer_sizes(network.codebook_), time.perf_counter() - start,
                            sum(issubclass(w.category, GrowthCapWarning) for w in caught), budget)
     extra = {} if pose == "psi" else {"pose": pose}  # the paper's build stores what it always stored
+    if pose == "position":
+        extra["position_weight"] = POSITION_WEIGHT
     if budget:
         extra["budget"] = budget
     kb.save_codebook(name, network.codebook_, {**asdict(params), "built": True, "updates": 0,

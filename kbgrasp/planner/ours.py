@@ -8,7 +8,7 @@ from typing import Any, Self
 import numpy as np
 
 from kbgrasp.planner.interface import Choice, Outcome, Planner, Pose, Request
-from kbgrasp.psi import SLICE_O
+from kbgrasp.psi import POSITION_WEIGHT, check_pose, pose_orientation, variant_row
 from kbgrasp.som import Codebook
 
 Learner = Callable[[Codebook, list[np.ndarray]], Codebook]
@@ -38,21 +38,29 @@ class CodebookPlanner(Planner):
         pose: what psi^O is (the build's pose variant, ``kbgrasp build --pose``): "psi",
             the paper's orientation in the base frame, or another variant of
             ``kbgrasp.psi.POSE_VARIANTS`` (the orientation relative to the bearing of the
-            knife, ...): the codebook is built, queried and updated with it.
+            knife, "position": the position added to it): the codebook is built, queried
+            and updated with it.
+        weight: the position's weight in psi^O [1/m] (pose "position"; default
+            :data:`kbgrasp.psi.POSITION_WEIGHT`, or what a stored codebook records).
     """
 
     def __init__(self, codebook: Codebook | None = None, params: Any = None, learn: bool = True,
-                 learner: Learner | None = None, pose: str = "psi") -> None:
+                 learner: Learner | None = None, pose: str = "psi", weight: float = POSITION_WEIGHT) -> None:
         self.codebook = codebook
         self.params = params
         self.learn = learn
         self.learner = learner
-        self.pose = pose
+        self.pose = check_pose(pose)
+        self.weight = weight
 
     @classmethod
-    def prefit(cls, codebook: Codebook, learn: bool = True, learner: Learner | None = None) -> CodebookPlanner:
-        """A planner on ``codebook`` itself (no copy, no fit): a replay against a knowledge base."""
-        planner = cls(codebook, learn=learn, learner=learner)
+    def prefit(cls, codebook: Codebook, learn: bool = True, learner: Learner | None = None,
+               params: dict | None = None) -> CodebookPlanner:
+        """A planner on ``codebook`` itself (no copy, no fit): a replay against a knowledge base.
+        ``params``: the stored codebook's parameters (its pose variant and weight, if any)."""
+        params = params or {}
+        planner = cls(codebook, learn=learn, learner=learner, pose=params.get("pose", "psi"),
+                      weight=float(params.get("position_weight", POSITION_WEIGHT)))
         planner.codebook_ = codebook
         return planner
 
@@ -67,17 +75,15 @@ class CodebookPlanner(Planner):
             if self.pose != "psi":
                 from kbgrasp.planner.build import training_rows  # the build's own variant rows
 
-                rows = training_rows(table, self.pose)
-            self.codebook_ = params.network().fit(rows).codebook_
+                rows = training_rows(table, self.pose, self.weight)
+            self.codebook_ = params.network(self.pose).fit(rows).codebook_
         return self
 
     def orientation(self, pose: Pose) -> np.ndarray:
         """psi^O of ``pose`` in this planner's pose variant."""
         if self.pose == "psi":
             return pose.quat
-        from kbgrasp.psi import pose_orientation
-
-        return pose_orientation(pose.yaw_deg, pose.x, pose.y, self.pose)
+        return pose_orientation(pose.yaw_deg, pose.x, pose.y, self.pose, self.weight)
 
     def plan(self, request: Request) -> Choice:
         code = self.codebook_.select(request.task, request.dims_cm, self.orientation(request.pose))
@@ -91,7 +97,8 @@ class CodebookPlanner(Planner):
     def _candidate(self, outcome: Outcome) -> np.ndarray:
         psi = outcome.candidate()
         if self.pose != "psi":
-            psi[SLICE_O] = self.orientation(outcome.request.pose)
+            p = outcome.request.pose
+            psi = variant_row(psi, p.yaw_deg, p.x, p.y, self.pose, self.weight)
         return psi
 
     def update(self, outcomes: Sequence[Outcome]) -> None:

@@ -175,7 +175,7 @@ def replay_knowledge_base(db: Path, codebook_name: str, queries: Sequence[Query]
         executor = spawn_executor(workers, backend) if runs_elsewhere(workers, len(queries), backend) else None
         try:
             with interrupt.at_boundaries():
-                planner = CodebookPlanner.prefit(codebook, learn=learner is not None, learner=learn)
+                planner = CodebookPlanner.prefit(codebook, learn=learner is not None, learner=learn, params=params)
                 for trial in replay(planner, queries, executor, record=record, on_round=on_round,
                                     max_attempts=max_attempts, camera_seed=camera_seed):
                     row = trial_row(trial)

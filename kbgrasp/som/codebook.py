@@ -69,7 +69,7 @@ def validate_rows(X: object, tree: TreeSpec, width: int, name: str = "X") -> np.
     bits = A[:, tree.task]
     if not np.all((bits == 0) | (bits == 1)):
         raise ValueError(f"{name}: task bits (columns {tree.task.start}..{tree.task.stop - 1}) must be 0 or 1")
-    o = tree.layers[1].columns
+    o = orientation_quat(tree)  # the orientation block, or the quaternion at its start
     norm = np.linalg.norm(A[:, o], axis=1)
     if np.any(np.abs(norm - 1.0) > 1e-6):
         raise ValueError(f"{name}: orientation (columns {o.start}..{o.stop - 1}) must be unit quaternions")
@@ -83,6 +83,15 @@ def validate_rows(X: object, tree: TreeSpec, width: int, name: str = "X") -> np.
         off = np.abs(hn - 1.0) > 1e-12  # normalised (execution normalises it too); unit rows stay bit-exact
         A[off, h] = A[off, h] / hn[off, None]
     return A
+
+
+def orientation_quat(tree: TreeSpec) -> slice:
+    """The columns of psi holding layer 3's unit quaternion: the whole orientation block, or
+    (an orientation block with more after its quaternion, e.g. a position) its first columns."""
+    spec = tree.layers[1]
+    if spec.quat is None:
+        return spec.columns
+    return slice(spec.columns.start + spec.quat[0], spec.columns.start + spec.quat[1])
 
 
 def _check_layout(layout: PsiLayout, tree: TreeSpec, width: int) -> None:
@@ -146,12 +155,18 @@ class Codebook:
         self._by_task = [np.flatnonzero(task_of_code == k) for k in range(len(self.roots))]
         self._dims = [codes[idx][:, d_spec.columns] for idx in self._by_task]
         self._quats = [codes[idx][:, o_spec.columns] for idx in self._by_task]
-        centroids = self._member_orientations(codes[:, o_spec.columns])
+        # an orientation block with more than its quaternion: the quaternion's columns within
+        # it (eq 13's chord) and the rest's (plain squared distance); None: all quaternion
+        oq = orientation_quat(self.tree)
+        self._o_extra = None if oq == o_spec.columns else (
+            slice(oq.start - o_spec.columns.start, oq.stop - o_spec.columns.start),
+            np.r_[0:oq.start - o_spec.columns.start, oq.stop - o_spec.columns.start:o_spec.columns.stop - o_spec.columns.start])
+        centroids = self._member_orientations(codes[:, oq])
         self._member_quats = [centroids[idx] for idx in self._by_task]
 
     def _member_orientations(self, code_quats: np.ndarray) -> np.ndarray:
-        """(J^c, |O|) each code's members' mean orientation (signs aligned, unit length)."""
-        o_cols = self.tree.layers[1].columns
+        """(J^c, 4) each code's members' mean orientation quaternion (signs aligned, unit length)."""
+        o_cols = orientation_quat(self.tree)
         out = code_quats.copy()
         for j in range(out.shape[0]):
             Q = self.X[self.code_of_row == j][:, o_cols]
@@ -187,6 +202,15 @@ class Codebook:
         q = np.asarray(quat, dtype=float)
         if d.shape != (self._dims[0].shape[1],) or q.shape != (self._quats[0].shape[1],):
             raise ValueError(f"dims must have {self._dims[0].shape[1]} and quat {self._quats[0].shape[1]} numbers")
+        if self._o_extra is not None:  # the quaternion part normalised, the rest as given
+            qq = q[self._o_extra[0]]
+            qn = np.sqrt(qq @ qq)
+            if not (np.isfinite(qn) and qn > 0 and np.isfinite(q).all() and np.isfinite(d).all()
+                    and np.isfinite(t).all()):
+                raise ValueError("task, dims and quat must be finite, quat non-zero")
+            q = q.copy()
+            q[self._o_extra[0]] = qq / qn
+            return self._costs(t, d, q)
         qn = np.sqrt(q @ q)
         if not (np.isfinite(qn) and qn > 0 and np.isfinite(d).all() and np.isfinite(t).all()):
             raise ValueError("task, dims and quat must be finite, quat non-zero")
@@ -196,6 +220,13 @@ class Codebook:
         """The task neuron nearest to ``t`` and eq 13 (plus the tie term) for each of its codes."""
         k = int(np.argmin(np.sum((self._task_values - t) ** 2, axis=1)))
         diff = self._dims[k] - d
+        if self._o_extra is not None:  # the chord on the quaternion part, plus the rest's squared distance
+            oq, rest = self._o_extra
+            extra = self._quats[k][:, rest] - q[rest]
+            cost = (np.einsum("ij,ij->i", diff, diff) + 2.0 - 2.0 * np.abs(self._quats[k][:, oq] @ q[oq])
+                    + np.einsum("ij,ij->i", extra, extra))
+            cost -= TIE_WEIGHT * np.abs(self._member_quats[k] @ q[oq])
+            return k, cost
         cost = np.einsum("ij,ij->i", diff, diff) + 2.0 - 2.0 * np.abs(self._quats[k] @ q)
         cost -= TIE_WEIGHT * np.abs(self._member_quats[k] @ q)
         return k, cost
@@ -214,6 +245,8 @@ class Codebook:
         Q = checks.as_data(quats, "quats", width=self._quats[0].shape[1])
         if not (T.shape[0] == D.shape[0] == Q.shape[0]):
             raise ValueError(f"tasks, dims and quats differ in rows: {T.shape[0]}, {D.shape[0]}, {Q.shape[0]}")
+        if self._o_extra is not None:  # an orientation block with a position: one query at a time
+            return np.array([self.select(t, d, q) for t, d, q in zip(T, D, Q)], dtype=np.intp)
         qn = np.linalg.norm(Q, axis=1, keepdims=True)
         if np.any(qn == 0):
             raise ValueError("quats holds a zero quaternion")

@@ -19,6 +19,7 @@ from kbgrasp.som.layers import LayerSpec, TreeSpec, build
 from kbgrasp.som.layout import PsiLayout
 
 PerLayer = float | Sequence[float]
+QUAT = 4  # the orientation block starts with a unit quaternion (w, x, y, z)
 
 
 def _per_layer(name: str, value: PerLayer, check) -> tuple:
@@ -119,8 +120,13 @@ class LayeredNetwork:
             dmax, dmin = checks.deltas(dmax, dmin)
             hand = layout.hand_quat
             quat = (hand.start, hand.stop) if name == "grasp" and self.grasp_sign_invariant else None
+            antipodal = name == "orientation"
+            if antipodal and cols.stop - cols.start > QUAT:
+                # an orientation block with more than its quaternion (a position after it): the
+                # quaternion sign-invariant, the rest plainly (kbgrasp.som.distance's partial metric)
+                antipodal, quat = False, (0, QUAT)
             layers.append(LayerSpec(name, cols, dmax, dmin, n_iter[k], sigma_h0[k], sigma_k[k],
-                                    antipodal=(name == "orientation"), quat=quat,
+                                    antipodal=antipodal, quat=quat,
                                     n_init=None if start[k] == "2^K" else 1))
         log_base = checks.positive("log_base", self.log_base)
         if log_base <= 1:
