@@ -209,9 +209,7 @@ def comparison_planners(codebook: Codebook, table: Any, seed: int,
     """Every method of the comparison, fitted on ``table`` (ours on copies of ``codebook``,
     queried in the pose variant its stored ``params`` record), in the order tables list them."""
     per_task = baselines.codes_per_task(codebook)
-    pose = {"pose": (params or {}).get("pose", "psi")}
-    if "position_weight" in (params or {}):
-        pose["weight"] = float(params["position_weight"])  # type: ignore[index]
+    pose = pose_of(params)
     return {
         NEAREST: baselines.NearestCandidatePlanner().fit(table),
         KMEANS: baselines.KMeansPlanner(per_task, random_state=seed).fit(table),
@@ -220,6 +218,14 @@ def comparison_planners(codebook: Codebook, table: Any, seed: int,
         OURS: CodebookPlanner(codebook, learn=False, **pose).fit(table),
         OURS_UPDATES: CodebookPlanner(codebook, learn=True, **pose).fit(table),
     }
+
+
+def pose_of(params: dict[str, Any] | None) -> dict[str, Any]:
+    """``CodebookPlanner``'s pose keywords for a stored codebook's parameters (its variant and weight)."""
+    out: dict[str, Any] = {"pose": (params or {}).get("pose", "psi")}
+    if "position_weight" in (params or {}):
+        out["weight"] = float(params["position_weight"])  # type: ignore[index]
+    return out
 
 
 def pose_variants() -> tuple[str, ...]:
@@ -295,7 +301,8 @@ def plan(codebook: Codebook, table: Any, sizes: Sizes, seed: int, ablations: boo
     for k in range(sizes.curve_orders):
         order = np.random.default_rng([seed, 10 + k]).permutation(len(queries))
         experiments.append(Experiment(f"learning order {k + 1}", "learning curve",
-                                      [queries[i] for i in order], CodebookPlanner(codebook).fit(table)))
+                                      [queries[i] for i in order],
+                                      CodebookPlanner(codebook, **pose_of(params)).fit(table)))
     return [e for e in experiments if e.queries]
 
 
