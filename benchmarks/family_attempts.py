@@ -56,6 +56,7 @@ def first_attempts(seed: int, placements: int) -> None:
 def cleaver_parts(seed: int, placements: int, parts: list[str]) -> None:
     """The cleaver slots' first tool-use attempts with one part of the drawn shape changed."""
     import kbgrasp.knife.families as families
+    from kbgrasp.knife import geometry
     from kbgrasp.knife.geometry import build_knife
 
     drawn_shape = families.family_shape
@@ -66,6 +67,7 @@ def cleaver_parts(seed: int, placements: int, parts: list[str]) -> None:
             changes = PARTS[part]
             families.family_shape = (lambda f, d, s, c=changes: replace(drawn_shape(f, d, s), **c)
                                      if f == "cleaver" else drawn_shape(f, d, s))
+            geometry._build_knife.cache_clear()  # knives are built once per process: again with this part
             ok, stages, lines = 0, Counter(), []
             for p in cleavers:
                 g = build_knife(p.knife, p.family, p.shape_seed)
@@ -85,6 +87,7 @@ def cleaver_parts(seed: int, placements: int, parts: list[str]) -> None:
             print("\n".join(lines))
     finally:
         families.family_shape = drawn_shape
+        geometry._build_knife.cache_clear()
 
 
 def main() -> None:

@@ -25,6 +25,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="the seed it was collected with")
     parser.add_argument("--placements", type=int, required=True, help="the placements per knife it was collected with")
     parser.add_argument("--folds", type=int, default=4)
+    parser.add_argument("--fold", type=int, default=0, help="which fold is held out (0 .. folds-1)")
     parser.add_argument("--weights", default=",".join(f"{w:g}" for w in WEIGHTS))
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--json")
@@ -36,7 +37,7 @@ def main() -> None:
     try:
         with KnowledgeBase.open(args.db, readonly=True) as kb:
             result = validate_weights(kb.candidates(), args.seed, args.placements, weights, args.folds,
-                                      executor=executor)
+                                      args.fold, executor=executor)
     finally:
         if executor is not None:
             executor.shutdown()
