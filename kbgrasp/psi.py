@@ -70,10 +70,11 @@ def task_code(task: Task) -> np.ndarray:
 POSE_VARIANTS = ("psi", "bearing", "position")
 
 # The weight of the position in psi^O [1/m]: lambda * |p - p'| is added in quadrature to the
-# quaternion chord, in eq 1 (layer 3) and in eq 13. Chosen on a validation split of the field
-# world's training placements (kbgrasp.evaluation.pose_weight; docs/paper-notes.md, the last
-# section), never on the Table IV knives.
-POSITION_WEIGHT = 2.0
+# quaternion chord, in eq 1 (layer 3) and in eq 13. Chosen on the field world's training
+# placements by 4-fold cross-validation (kbgrasp.evaluation.pose_weight; docs/paper-notes.md,
+# the last section: 76/144 at 1/m, 75/144 at 0, 0.5 and 2, fewer at 4 and 8), never on the
+# Table IV knives.
+POSITION_WEIGHT = 1.0
 POSITION_WIDTH = 2  # (x, y) of the yaw axis; its height is the table's, the same for every knife
 
 SLICE_O_POSITION = slice(SLICE_O.start, SLICE_O.stop + POSITION_WIDTH)
