@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from kbgrasp.cli.options import add_backend, add_seed, add_workers, backend_of
+from kbgrasp.evaluation.sizes import FULL, QUICK, WORLDS
 
 DEFAULT_OUT = Path("results")
 
@@ -25,9 +26,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "paper's claims (layer-4 sign, the 36, convergence, Figs. 4/5, updates; delta by leave-one-knife-out "
             "only with --full) into DIR/claims/; (6) DIR/report.md with the tables, PNG plots, video "
             "stills, MP4s and a Rerun viewer screenshot (a note instead when the viewer cannot start, e.g. "
-            "without Vulkan). The default is the quick size (144 + 48 field slots, 36 replay trials, 488 "
-            "evaluation trials, within 3e7 bare-arm-step equivalents); --full runs the paper's sizes (432 + "
-            "432 field slots, 216 trials, 5 344 evaluation trials, 144 validation trials). It prints its cost "
+            "without Vulkan). The default is the quick size (144 + 48 field slots, 36 replay trials, "
+            f"{QUICK.trials(WORLDS)} evaluation trials, within 3e7 bare-arm-step equivalents); --full runs the "
+            f"paper's sizes (432 + 432 field slots, 216 trials, {FULL.trials(WORLDS):,} evaluation trials, 144 "
+            "validation trials). It prints its cost "
             "and peak memory at the end (README, 'What the demo runs'). Headless."
         ),
     )
