@@ -111,6 +111,24 @@ def world_table(worlds: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def family_table(worlds: dict[str, dict[str, Any]]) -> str:
+    """Markdown: one row per knife family, ours (no updates) in each world's column, then every
+    method that chooses by the pose pooled (where the world's own trials have families); empty
+    when no world has family rows."""
+    with_families = {w: v["families"] for w, v in worlds.items() if v.get("families")}
+    if not with_families:
+        return ""
+    names = sorted({f for v in with_families.values() for part in ("ours", "pooled") for f in (v[part] or {})})
+    columns = [(w, "ours") for w in with_families] + [(w, "pooled") for w, v in with_families.items() if v["pooled"]]
+    head = [f"{w} world, ours (no updates)" if part == "ours" else f"{w} world, every method but random, pooled"
+            for w, part in columns]
+    lines = ["| knife family | " + " | ".join(head) + " |", "|---|" + "---|" * len(columns)]
+    for name in names:
+        lines.append(f"| {name} | " + " | ".join(world_cell((with_families[w][part] or {}).get(name))
+                                                 for w, part in columns) + " |")
+    return "\n".join(lines)
+
+
 def factor_table(factors: dict[str, Any]) -> str:
     """Markdown: success per level of each factor (pooled over the methods), decisive factor first."""
     lines = ["| factor | level | success | spread |", "|---|---|---|---:|"]
@@ -136,6 +154,14 @@ def worlds_section(result: dict[str, Any], heading: str = "###") -> list[str]:
            ("Every method on each world's trials (" + ", ".join(f"{w}: {n} per method" for w, n in trials.items())
             + "), each from the knowledge base of that world; successes/trials = rate [95 % Wilson]; failures "
               "by stage."), "", world_table(worlds), ""]
+    families = family_table(worlds)
+    if families:
+        paper_cell = ("; in the paper world's column the same knives (dims, family, shape seed and yaw of the field "
+                      "world's evaluation placements) stand on the paper's spot and ours plans from the paper world's "
+                      "knowledge base, which holds paper-shaped knives only" if "families" in worlds.get("paper", {})
+                      else "")
+        out += ["Success by knife family (hidden from every planner; the held-out family was never collected"
+                + paper_cell + "):", "", families, ""]
     for w, v in worlds.items():
         out += [decisive_sentence(w, v), "", f"Success by factor in the {w} world (pooled over "
                 f"{len(v['factors']['pooled_over'])} methods, the random candidate left out):", "",
@@ -145,11 +171,20 @@ def worlds_section(result: dict[str, Any], heading: str = "###") -> list[str]:
 
 def perception_section(result: dict[str, Any], heading: str = "###") -> list[str]:
     """The cameras against the oracle on the same trials (kbgrasp.evaluation.camera), as
-    markdown lines; none when the result has no such comparison."""
+    markdown lines, one part per world; none when the result has no such comparison."""
     p = result.get("perception")
     if not p:
         return []
-    out = [f"{heading} Perception: camera against oracle, the same trials", "",
+    worlds = p.get("worlds") or {p.get("world", "paper"): p}
+    out: list[str] = []
+    for world, block in worlds.items():
+        out += _perception_world(block, world, heading, len(worlds) > 1)
+    return out
+
+
+def _perception_world(p: dict[str, Any], world: str, heading: str, named: bool) -> list[str]:
+    where = f" ({world} world)" if named else ""
+    out = [f"{heading} Perception: camera against oracle, the same trials{where}", "",
            "| method | oracle | camera |", "|---|---|---|"]
     out += [f"| {m} | {pct(v['oracle'])} | {pct(v['camera'])} |" for m, v in p["methods"].items()]
     e = p["errors"]
@@ -166,6 +201,21 @@ def perception_section(result: dict[str, Any], heading: str = "###") -> list[str
         out += [f"| {b['bin']} | {b['trials']} | {100 * b['camera_failure']:.0f} % | "
                 + ("-" if b["oracle_failure"] is None else f"{100 * b['oracle_failure']:.0f} %") + " |"
                 for b in p[key]]
+    per_trial = p.get("per_trial") or []
+    if per_trial:
+        out += ["", "Error per trial (each trial once; successes of the methods with the camera and with the oracle):",
+                "", "| knife [cm] | yaw | task | at [m] | L, W, T [mm] | position [mm] | yaw [deg] | camera | oracle |",
+                "|---|---|---|---|---|---|---|---|---|"]
+        for t in per_trial:
+            at = "-" if t.get("x") is None else f"{t['x']:.2f}, {t['y']:.2f}"
+            err = t.get("error")
+            dims = "not made out" if err is None else ", ".join(f"{err[k]:+.1f}" for k in
+                                                                 ("length_mm", "width_mm", "thickness_mm"))
+            pos = "-" if err is None else f"{err['position_mm']:.1f}"
+            yaw = "-" if err is None else f"{err['yaw_deg']:+.1f}"
+            knife = ",".join(f"{v:g}" for v in t["knife"])
+            out.append(f"| {knife} | {t['yaw_deg']:g} | {t['task']} | {at} | {dims} | {pos} | {yaw} | "
+                       f"{t['camera_successes']}/{t['methods']} | {t['oracle_successes']}/{t['methods']} |")
     c = p["cost"]
     line = (f"\nCost: {c['trials_per_mode']} trials per mode, {c['wall_s']['oracle']:.0f} s with the oracle, "
             f"{c['wall_s']['camera']:.0f} s with the camera (x{c['camera_over_oracle']:.2f})")
@@ -410,8 +460,11 @@ def _cost_lines(cost: dict[str, float] | None) -> list[str]:
     """The run's cost in bare-arm-step equivalents (wall x the bare arm's steps/s, same run)."""
     if not cost:
         return []
+    ends = cost.get("bare_arm_steps_per_s_start_end")
+    measured = (f"the mean of {ends[0]:,.0f} at the start and {ends[1]:,.0f} at the end of this run" if ends
+                else "measured at the start of this run")
     return [(f"Cost: {cost['wall_s']:.0f} s wall x {cost['bare_arm_steps_per_s']:,.0f} bare-arm steps/s "
-             f"(measured at the start of this run) = {cost['bare_arm_steps']:.2e} bare-arm-step equivalents "
+             f"({measured}) = {cost['bare_arm_steps']:.2e} bare-arm-step equivalents "
              f"(target for the default size: <= 3e7); peak resident memory {cost['peak_rss_mb']:.0f} MB "
              "(target: < 2 GB)."), ""]
 

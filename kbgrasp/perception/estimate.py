@@ -6,23 +6,27 @@ known: the knife and the foam block it stands in, which is built per knife (its 
 pose follow the knife's). Steps (docs/perception.md says why each is what it is):
 
 1. every camera's depth through an edge-preserving spatial filter (5 x 5, neighbours within 8 mm),
-   its valid pixels back-projected to the world frame, one cloud;
+   its valid pixels back-projected to the world frame, one cloud (each point's camera kept);
 2. the table removed (points above it by more than 3 sigma of their depth error, on the table),
    and the robot (points inside its geoms' boxes, grown by 2 cm);
-3. the points split into connected clusters (5 mm voxels, neighbours linked, scipy.ndimage); the object is the
-   highest cluster whose top band is narrow (a knife's top is at most T wide, a board's is wider);
-4. the foam's top is the lowest dense level of that cluster (a z histogram); its footprint the
+3. boards removed: a box lying on the table whose level top holds a 5 cm disk (a height map's
+   morphological opening; no knife's top is that wide, the foam's is split by the blade);
+4. the points split into connected clusters (5 mm voxels, neighbours linked, scipy.ndimage); the
+   object is the largest cluster whose top band is narrow (a knife's top is at most T wide);
+5. the foam's top is the lowest dense level of that cluster (a z histogram); its footprint the
    cells of that level that survive a morphological opening (the handle's sides crossing the
    level are thin lines, the foam's top is 8 cm wide), boxed by trimesh's oriented bounds;
    points over the footprint below the foam's top (+ margin) are the foam, the rest the knife;
-5. the knife's axis: a line through the top of the knife (the spine and the handle's top lie on
-   one line, whose points are symmetric about the blade plane) and the blade's points;
-6. which end is the handle: the handle's top face is T wide, the blade's spine 2 mm, so the
-   handle end's top band is wider and holds more points;
-7. L: the extent of the knife's points along the axis; T: the extent across it, at the handle;
-   W: the spine's height above the foam plus the slot's depth (the fixture's convention,
-   :func:`kbgrasp.sim.scene.slot_depth`, a known property of the foam holder); the box centre
-   halfway between the ends, on the axis, W/2 below the spine.
+6. the knife's axis: a line through the top of the knife (the spine and the handle's top lie on
+   one line, whose points are symmetric about the blade plane), refined on the blade's faces;
+7. which end is the handle: the handle's top is T wide, the blade's spine 2-4 mm, so the top
+   band of the handle's end zone (each zone's own top) is wider and holds more points;
+8. L: the extent of the knife's points along the axis, each end's dropped outline put back (a
+   point, or a face); T: across the axis at the handle (two sides seen: between them; one: to the
+   top's far rim, or a rounded side mirrored in the blade's plane); W: the top's height above the
+   foam (the handle's top face, or the spine's outline where it stands higher) plus the slot's
+   depth (the fixture's convention, :func:`kbgrasp.sim.scene.slot_depth`, a known property of the
+   foam holder); the box centre halfway between the ends, on the axis, W/2 below the top.
 """
 
 from __future__ import annotations
@@ -62,6 +66,26 @@ MIN_FACE_POINTS = 20  # a side face seen by fewer points is not seen
 BUTT_ZONE = 0.03  # [m] the points this near the butt place it
 BUTT_PERCENTILE = 2.0
 END_FACING = 0.5  # cos 60 deg: a camera this square on to the handle's end sees its end face
+BOARD_CELL = 0.004  # [m] the height map's cell for wide tops
+LEVEL_STEP = 0.003  # [m] neighbouring cells of one level top differ by less
+MIN_BOARD_TOP = 0.01  # [m] a wide top lower than this is not looked for
+WIDE_TOP = 0.05  # [m] a disk this wide fits in a board's top (8 cm), in no knife's (<= 3 cm) or foam half (4 cm)
+BOARD_GROW = 0.006  # [m] a wide top's box grown by this (its walls' noise); the foam is 15 mm away
+BOARD_SEARCH = 0.02  # [m] the top's level points are looked for this far past its level cells (the knife: 4 cm or more)
+BOARD_RIM = 0.015  # [m] and by this at the top's own level (within BOARD_RIM_DEPTH)
+BOARD_RIM_DEPTH = 0.005  # [m]
+MAX_MIRRORED = 1.8  # a mirrored T more than this times the top's is a plane misplaced, not a rounded side
+MAX_REFINE_DEG = 4.0  # [deg] the blade faces' line turns the top band's by less, or is not taken
+ROUNDED_SHARE = 0.97  # and whose top band spans less of the way to the far rim than this
+ROUNDED_SPREAD = 0.00115  # [m] a side seen whose points spread wider across the axis (quartiles) is rounded
+TIP_ZONE = 0.005  # [m] the tip's last points: a front face if they span more than FRONT_FACE in height
+FRONT_FACE = 0.015  # [m]
+BLADE_ZONE = (0.5, 0.85)  # of L from the butt: the blade's faces that place the plane
+HALF_BLADE = 0.00125  # [m] half a blade's thickness (2.5 mm, the families' middle), when one face is seen
+ENVELOPE_BIN = 0.01  # [m] along the axis: the highest point per bin is the knife's upper outline
+ENVELOPE_PERCENTILE = 75.0  # of the outline: the spine's straight part
+SPINE_OFFSET = 0.0  # [m] added to the outline's level
+SPINE_ABOVE = 0.003  # [m] the spine is the top when it stands this much above the handle's top face
 TIP_DROPPED_PX = 4.0  # [px] lost at the tip (chosen on the training knives of the sweep; thin blades lose more)
 
 
@@ -106,44 +130,158 @@ class PerceptionFailure:
     stage = "perception"
 
 
-def smooth_depth(depth: np.ndarray, radius: int = SMOOTH_RADIUS, jump: float = SMOOTH_JUMP) -> np.ndarray:
+def smooth_depth(depth: np.ndarray, radius: int = SMOOTH_RADIUS, jump: float = SMOOTH_JUMP,
+                 at: np.ndarray | None = None) -> np.ndarray:
     """An edge-preserving spatial filter: each valid pixel becomes the mean of the valid pixels
     of its (2r+1)^2 neighbourhood whose depth is within ``jump`` of its own (a stereo camera's
-    spatial post-filter does the same job); invalid pixels stay invalid."""
+    spatial post-filter does the same job); invalid pixels stay invalid. ``at`` (a mask): only
+    those pixels are filtered (the others are 0); each is what the whole image's filter gives."""
     valid = depth > 0
     h, w = depth.shape
+    depth = depth.astype(np.float32, copy=False)
     pad = np.pad(depth, radius)
-    total = np.zeros_like(depth, dtype=np.float32)
-    count = np.zeros_like(depth, dtype=np.float32)
+    if at is not None:
+        v, u = np.nonzero(at & valid)
+        out = np.zeros((h, w), dtype=np.float32)
+        out[v, u] = _smooth_at(depth, v, u, radius, jump)
+        return out
+    total = np.zeros((h, w), dtype=np.float32)
+    count = np.zeros((h, w), dtype=np.float32)
+    near = np.empty((h, w), dtype=bool)
+    diff = np.empty((h, w), dtype=np.float32)
+    jump32 = np.float32(jump)
     for dv in range(2 * radius + 1):
         for du in range(2 * radius + 1):
             other = pad[dv:dv + h, du:du + w]
-            near = (other > 0) & (np.abs(other - depth) < jump)
-            total += np.where(near, other, 0.0)
+            # An invalid neighbour (0) is never within ``jump`` of a valid depth (>= the sensor's
+            # minimum range), so one comparison tells both.
+            np.subtract(other, depth, out=diff)
+            np.abs(diff, out=diff)
+            np.less(diff, jump32, out=near)
+            total += other * near
             count += near
-    return np.where(valid, total / np.maximum(count, 1.0), 0.0).astype(np.float32)
+    return np.where(valid, total / np.maximum(count, np.float32(1.0)), np.float32(0.0)).astype(np.float32)
 
 
-def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray]:
-    """Points above the table and off the robot, with each point's depth RMS [m]."""
-    clouds, sigmas = [], []
-    for frame in frames:
+def _smooth_at(depth: np.ndarray, v: np.ndarray, u: np.ndarray, radius: int = SMOOTH_RADIUS,
+               jump: float = SMOOTH_JUMP) -> np.ndarray:
+    """:func:`smooth_depth` at the valid pixels (v, u) only, as a vector (the same values)."""
+    h, w = depth.shape
+    depth = depth.astype(np.float32, copy=False)
+    flat = np.pad(depth, radius).ravel()
+    stride = w + 2 * radius
+    centre = (v + radius) * stride + (u + radius)
+    own = flat[centre]
+    total = np.zeros(len(own), dtype=np.float32)
+    count = np.zeros(len(own), dtype=np.float32)
+    jump32 = np.float32(jump)
+    for dv in range(-radius, radius + 1):
+        for du in range(-radius, radius + 1):
+            other = flat[centre + (dv * stride + du)]
+            near = np.abs(other - own) < jump32  # an invalid neighbour (0) is never near
+            total += other * near
+            count += near
+    return total / np.maximum(count, np.float32(1.0))
+
+
+def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points above the table and off the robot, with each point's depth RMS [m] and the
+    index of the frame (camera) that saw it."""
+    clouds, sigmas, cams = [], [], []
+    for index, frame in enumerate(frames):
         if frame.depth.size == 0:
             continue
-        frame = Frame(frame.mount, smooth_depth(frame.depth), frame.origin)
-        # Heights first, on the whole window (cheap); the points only where something stands.
+        # Heights first, on the whole window (cheap); the filter and the points only where
+        # something may stand: the raw height within 3 sigma of the threshold (the filter
+        # moves a pixel by far less; the table's pixels, most of a window, are left out).
         rays = frame.rays()
-        height = frame.mount.world_from_camera[2, 3] + frame.depth * rays[..., 2]
-        sigma = frame.mount.sensor.depth_rms(frame.depth)
-        above = frame.valid & (height > 3.0 * sigma + TABLE_MARGIN) & (height < MAX_OBJECT_Z)
-        clouds.append(point_cloud(frame, above))
+        cam_pos = frame.mount.world_from_camera[:3, 3]
+        raw = np.float32(cam_pos[2]) + frame.depth * rays[..., 2]
+        may = frame.valid & (raw > TABLE_MARGIN) & (raw < MAX_OBJECT_Z + 0.05)
+        v, u = np.nonzero(may)
+        z = _smooth_at(frame.depth, v, u).astype(np.float64)
+        ray = rays[v, u].astype(np.float64)
+        height = cam_pos[2] + z * ray[:, 2]
+        sigma = frame.mount.sensor.depth_rms(z)
+        above = (height > 3.0 * sigma + TABLE_MARGIN) & (height < MAX_OBJECT_Z)
+        clouds.append(cam_pos + z[above, None] * ray[above])
         sigmas.append(sigma[above])
+        cams.append(np.full(int(above.sum()), index, dtype=np.int64))
     if not clouds:
-        return np.zeros((0, 3)), np.zeros(0)
-    pts, sigma = np.concatenate(clouds), np.concatenate(sigmas).astype(np.float64)
+        return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
+    pts, sigma, cam = np.concatenate(clouds), np.concatenate(sigmas).astype(np.float64), np.concatenate(cams)
     keep = on_table(pts)
     keep[keep] = off_robot(pts[keep])
-    return pts[keep], sigma[keep]
+    return pts[keep], sigma[keep], cam[keep]
+
+
+def _disk(radius_cells: float) -> np.ndarray:
+    r = int(np.floor(radius_cells))
+    u, v = np.mgrid[-r:r + 1, -r:r + 1]
+    return (u * u + v * v) <= radius_cells * radius_cells
+
+
+def wide_tops(pts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Boxes lying on the table whose level top is wider than any knife's (a cutting board):
+    each as (world-from-rect 3x3 in the plane, extents, top height).
+
+    A height map (the mean height per BOARD_CELL cell) is level where it differs from each
+    4-neighbour by less than LEVEL_STEP; the level cells that hold a disk WIDE_TOP across
+    (a morphological opening) are a wide top. A knife's top is at most T (3 cm) wide; the
+    foam's top is 8 cm wide but split by the blade standing in it into two halves of 4 cm."""
+    if len(pts) < MIN_POINTS:
+        return []
+    lo = pts[:, :2].min(axis=0)
+    cells = np.floor((pts[:, :2] - lo) / BOARD_CELL).astype(np.int64)
+    shape = tuple(cells.max(axis=0) + 1)
+    flat = np.ravel_multi_index((cells[:, 0], cells[:, 1]), shape)
+    count = np.bincount(flat, minlength=shape[0] * shape[1]).reshape(shape)
+    total = np.bincount(flat, weights=pts[:, 2], minlength=shape[0] * shape[1]).reshape(shape)
+    have = count > 0
+    top = np.where(have, total / np.maximum(count, 1), 0.0)  # the mean height per cell (the max is the noise's)
+    level = have & (top > MIN_BOARD_TOP)
+    pad_top, pad_have = np.pad(top, 1), np.pad(have, 1)
+    for du, dv in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        other = pad_top[1 + du:1 + du + shape[0], 1 + dv:1 + dv + shape[1]]
+        other_have = pad_have[1 + du:1 + du + shape[0], 1 + dv:1 + dv + shape[1]]
+        level &= ~other_have | (np.abs(other - top) < LEVEL_STEP)
+    level = scipy.ndimage.binary_closing(level)  # single cells lost to the noise
+    wide = scipy.ndimage.binary_opening(level, structure=_disk(0.5 * WIDE_TOP / BOARD_CELL))
+    labels, n = scipy.ndimage.label(wide)
+    out = []
+    for label in range(1, n + 1):
+        ij = np.argwhere(labels == label)
+        if len(ij) * BOARD_CELL ** 2 < WIDE_TOP ** 2:
+            continue
+        xy = lo + (ij + 0.5) * BOARD_CELL
+        to_rect, extents = trimesh.bounds.oriented_bounds_2D(xy)
+        out.append((np.linalg.inv(to_rect), np.asarray(extents) + BOARD_CELL,
+                    float(np.median(top[ij[:, 0], ij[:, 1]]))))
+    return out
+
+
+def without_wide_tops(pts: np.ndarray) -> tuple[np.ndarray, int]:
+    """(N,) True for the points outside every :func:`wide_tops` box (its rectangle grown by
+    BOARD_GROW, up to its top + BOARD_GROW), and how many boxes there were."""
+    boxes = wide_tops(pts)
+    keep = np.ones(len(pts), dtype=bool)
+    for rect, extents, top in boxes:
+        local = (pts[:, :2] - rect[:2, 2]) @ rect[:2, :2]
+        # The level cells stop a cell or two short of the top's edges (a cell over an edge
+        # holds wall points too): the top's extent is that of its points at its level.
+        near = np.all(np.abs(local) <= 0.5 * extents + BOARD_SEARCH, axis=1) & (np.abs(pts[:, 2] - top) < LEVEL_STEP)
+        if near.sum() >= MIN_POINTS:
+            lo_r, hi_r = np.percentile(local[near], 0.5, axis=0), np.percentile(local[near], 99.5, axis=0)
+        else:
+            lo_r, hi_r = -0.5 * extents, 0.5 * extents
+        inside = np.all((local >= lo_r - BOARD_GROW) & (local <= hi_r + BOARD_GROW), axis=1) \
+            & (pts[:, 2] < top + BOARD_GROW)
+        # The top's rim, noisier than its middle, farther out: at its own level only (the
+        # foam's top is 2 cm lower, the knife 5 cm away across the board's long sides).
+        rim = np.all((local >= lo_r - BOARD_RIM) & (local <= hi_r + BOARD_RIM), axis=1) \
+            & (np.abs(pts[:, 2] - top) < BOARD_RIM_DEPTH)
+        keep &= ~(inside | rim)
+    return keep, len(boxes)
 
 
 def _clusters(pts: np.ndarray) -> tuple[int, np.ndarray]:
@@ -203,6 +341,18 @@ def _mode(z: np.ndarray, bin_m: float = 0.001) -> float:
     return float(0.5 * (edges[i] + edges[i + 1]))
 
 
+def _outer_mode(v: np.ndarray, bin_m: float = 0.0005) -> float:
+    """The outermost dense level of distances from the plane: a flat face's distance (its
+    points spread about it by the depth noise), a rounded side's widest point (where the
+    distances of its surface points pile up). The highest peak among the outer half."""
+    bins = np.arange(0.0, v.max() + 3 * bin_m, bin_m)
+    counts, edges = np.histogram(v, bins)
+    counts = scipy.ndimage.gaussian_filter1d(counts.astype(float), 2.0)
+    far = edges[:-1] >= 0.5 * np.percentile(v, 90)
+    i = int(np.flatnonzero(far)[np.argmax(counts[far])])
+    return float(0.5 * (edges[i] + edges[i + 1]))
+
+
 def _dropped_width(frames: list[Frame], point: np.ndarray, outward: np.ndarray | None = None,
                    pixels: float | None = None) -> float:
     """[m] the outline the sensor drops at a world point: ``pixels`` (default 1 +
@@ -221,7 +371,7 @@ def _dropped_width(frames: list[Frame], point: np.ndarray, outward: np.ndarray |
 
 
 def _thickness(side: np.ndarray, top: np.ndarray, frames: list[Frame], at: np.ndarray,
-               diag: dict[str, Any]) -> float:
+               diag: dict[str, Any], plane: float | None = None) -> float:
     """T from the handle's points across the axis: ``side`` (below the top band: its side faces)
     and ``top`` (its top face). Both sides seen: the distance between the two faces (their
     medians). One side seen: from that face to the top face's far rim, which the sensor drops
@@ -229,31 +379,49 @@ def _thickness(side: np.ndarray, top: np.ndarray, frames: list[Frame], at: np.nd
     pos, neg = side[side > 0], side[side < 0]
     if min(len(pos), len(neg)) >= MIN_FACE_POINTS and np.median(pos) - np.median(neg) > 0.004:
         diag["thickness_from"] = "two faces"
-        return float(np.median(pos) - np.median(neg))
+        return _outer_mode(pos) + _outer_mode(-neg)
     if len(top) < 10:
         return float(np.percentile(side, 99) - np.percentile(side, 1)) if len(side) >= 10 else 0.0
     if len(pos) >= len(neg):  # the +side face is seen: the far rim is the top's most negative
-        face = float(np.median(pos)) if len(pos) else float(np.percentile(top, 99))
+        face = _outer_mode(pos) if len(pos) >= MIN_FACE_POINTS else float(np.percentile(top, 99))
         rim = float(np.percentile(top, 1))
     else:
-        face = float(np.median(neg)) if len(neg) else float(np.percentile(top, 1))
+        face = -_outer_mode(-neg) if len(neg) >= MIN_FACE_POINTS else float(np.percentile(top, 1))
         rim = float(np.percentile(top, 99))
+    seen = pos if len(pos) >= len(neg) else -neg
+    spread = float(np.percentile(seen, 75) - np.percentile(seen, 25)) if len(seen) >= MIN_FACE_POINTS else 0.0
+    # How much of the way from the seen side to the far rim the top band spans: all of it on a
+    # flat top (its near rim is the side face), less where a rounded side bulges out past it.
+    share = float(np.percentile(top, 99) - np.percentile(top, 1)) / max(abs(face - rim), 1e-6)
+    diag.update(face_spread=spread, top_share=share)
+    from_top = abs(face - rim) + _dropped_width(frames, at)
+    mirrored = 2.0 * abs(face - plane) if plane is not None else 0.0
+    if spread > ROUNDED_SPREAD and share < ROUNDED_SHARE and from_top < mirrored < MAX_MIRRORED * from_top:
+        # A rounded side (an oval or round section: its points spread across the axis, a flat
+        # face's do not, and it bulges past the top band): the top's far rim lies inside the
+        # handle's widest point; the seen side's widest point mirrored in the plane instead.
+        diag["thickness_from"] = "one face and the plane"
+        return mirrored
     diag["thickness_from"] = "one face and the top"
-    return abs(face - rim) + _dropped_width(frames, at)
+    return from_top
 
 
 def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     """The knife in ``frames`` (see the module's steps), or why none could be made out."""
-    pts, sigma = scene_points(frames)
+    pts, sigma, cam = scene_points(frames)
     diag: dict[str, Any] = {"points_above_table": int(len(pts))}
     if len(pts) < MIN_POINTS:
         return PerceptionFailure(f"no object on the table in view ({len(pts)} points above it)", diag)
+    keep, boards = without_wide_tops(pts)
+    pts, sigma, cam = pts[keep], sigma[keep], cam[keep]
+    diag["wide_tops_removed"] = boards
+    if len(pts) < MIN_POINTS:
+        return PerceptionFailure(f"no object on the table in view but a wide box ({len(pts)} points beside it)", diag)
     n, labels = _clusters(pts)
     best, best_top, highest = -1, -np.inf, 0.0
-    for label in range(n):
+    sizes = np.bincount(labels, minlength=n)
+    for label in np.flatnonzero(sizes >= MIN_POINTS):  # the noise's many small clusters never scanned
         member = labels == label
-        if member.sum() < MIN_POINTS:
-            continue
         z = pts[member, 2]
         top = float(np.percentile(z, 98))
         highest = max(highest, top)
@@ -267,14 +435,14 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
         across = centred @ minor
         if float(np.percentile(across, 99) - np.percentile(across, 1)) > MAX_TOP_WIDTH:
             continue
-        if top > best_top:
-            best, best_top = label, top
+        if member.sum() > best_top:  # the largest such object (the knife and its foam)
+            best, best_top = label, member.sum()
     if best < 0:
         return PerceptionFailure("no knife standing on the table in view "
                                  f"({n} objects, highest {highest * 1000:.0f} mm, none with a top narrow enough)",
                                  diag)
     member = labels == best
-    obj, obj_sigma = pts[member], sigma[member]
+    obj, obj_sigma, obj_cam = pts[member], sigma[member], cam[member]
     diag["object_points"] = int(len(obj))
 
     foam_z = _foam_top(obj[:, 2])
@@ -287,7 +455,7 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     local = (obj[:, :2] - rect[:2, 2]) @ rect[:2, :2]
     over_foam = np.all(np.abs(local) <= 0.5 * extents + 0.004, axis=1)
     knife_mask = ~(over_foam & (obj[:, 2] < foam_z + FOAM_MARGIN + 2.0 * obj_sigma))
-    knife = obj[knife_mask]
+    knife, knife_cam = obj[knife_mask], obj_cam[knife_mask]
     diag["foam_extents"] = tuple(float(e) for e in extents)
     diag["knife_points"] = int(len(knife))
     if len(knife) < MIN_POINTS:
@@ -314,14 +482,47 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     lo_end, hi_end = float(along.min()), float(along.max())
     length = hi_end - lo_end
 
-    # Handle end: the end zone whose top band is wider (its std across the axis) x fuller.
+    # Handle end: the end zone whose own top band (within TOP_BAND of that zone's top) is wider
+    # across the axis x fuller: a handle's top is T wide, a blade's spine 2-4 mm (each zone's
+    # own top, as a cleaver's handle sits below its spine).
     zone = END_FRACTION * length
     score = []
     for in_zone in (along < lo_end + zone, along > hi_end - zone):
-        sel = in_zone & band
-        score.append(float(np.std(across[sel])) * sel.sum() if sel.sum() > 2 else 0.0)
+        z = knife[in_zone, 2]
+        if len(z) <= 10:
+            score.append(0.0)
+            continue
+        own = z > np.percentile(z, 98) - TOP_BAND
+        a = across[in_zone][own]
+        score.append(float(np.std(a)) * len(a) if len(a) > 2 else 0.0)
     handle_low = score[0] >= score[1]
     diag["handle_scores"] = tuple(score)
+    # The axis refined on the blade's faces: each camera's points of the blade (below the top
+    # band, away from both ends) lie on one flat face, a long straight line in the table plane
+    # (the top band's line tilts where a tall blade's face and a handle's top mix in it).
+    from_butt0 = (along - lo_end) if handle_low else (hi_end - along)
+    blade0 = (from_butt0 > BLADE_ZONE[0] * length) & (from_butt0 < BLADE_ZONE[1] * length) & ~band
+    directions, weights = [], []
+    for k in range(len(frames)):
+        sel = blade0 & (knife_cam == k)
+        if sel.sum() >= 4 * MIN_FACE_POINTS:
+            face_xy = xy[sel]
+            _, sv, vt = np.linalg.svd(face_xy - face_xy.mean(axis=0), full_matrices=False)
+            if sv[0] > 5.0 * sv[1]:  # a long thin line of points, not a face seen end-on
+                directions.append(vt[0] if vt[0] @ axis >= 0 else -vt[0])
+                weights.append(float(sel.sum()))
+    refined = np.average(directions, axis=0, weights=weights) if directions else axis
+    refined = refined / np.linalg.norm(refined)
+    if directions and refined @ axis < np.cos(np.radians(MAX_REFINE_DEG)):
+        directions = []  # a face seen too obliquely to be straight; the top band's line stays
+    if directions:
+        axis = refined
+        normal = np.array([-axis[1], axis[0]])
+        along = (xy - origin) @ axis
+        across = (xy - origin) @ normal
+        lo_end, hi_end = float(along.min()), float(along.max())
+        length = hi_end - lo_end
+    diag["axis_from"] = "blade faces" if directions else "top band"
     tip_dir = axis if handle_low else -axis
     # The ends' outline, which the sensor drops (1 pixel at a depth edge and the next with
     # probability edge_drop_extra), put back at each end's range: at the handle's end unless a
@@ -331,7 +532,17 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     if not handle_low:
         butt_i, tip_i = tip_i, butt_i
     butt_out = _dropped_width(frames, knife[butt_i], outward=-tip_dir)
-    tip_out = _dropped_width(frames, knife[tip_i], pixels=TIP_DROPPED_PX)
+    # The tip: a point (its last millimetres lower than a few pixels: TIP_DROPPED_PX) or a
+    # front face (a cleaver's square nose, a blunt bread knife: dropped like the butt's outline).
+    t = along * (1.0 if handle_low else -1.0)  # from the butt's side toward the tip
+    t_tip = float(t.max())
+    near_tip = knife[t > t_tip - TIP_ZONE, 2]
+    front = float(np.percentile(near_tip, 98) - np.percentile(near_tip, 2)) if len(near_tip) >= 5 else 0.0
+    diag["tip_front_m"] = front
+    if front > FRONT_FACE:
+        tip_out = _dropped_width(frames, knife[tip_i], outward=tip_dir)
+    else:
+        tip_out = _dropped_width(frames, knife[tip_i], pixels=TIP_DROPPED_PX)
     # The butt is a face; where a camera looks at it, its noisiest points stick out along the
     # axis: its end is a low percentile of the points near it, not their extreme.
     if handle_low:
@@ -344,21 +555,54 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     hi_end += tip_out if handle_low else butt_out
     length = hi_end - lo_end
     yaw = float(np.degrees(np.arctan2(tip_dir[1], tip_dir[0]))) % 360.0
+    from_butt = (along - lo_end) if handle_low else (hi_end - along)
 
     # T: the handle's extent across the axis.
     # (Clear of the butt by BUTT_CLEARANCE: its end face, when a camera sees it, lies across the axis.)
-    if handle_low:
-        handle_zone = (along > lo_end + BUTT_CLEARANCE) & (along < lo_end + HANDLE_FRACTION * length)
-    else:
-        handle_zone = (along < hi_end - BUTT_CLEARANCE) & (along > hi_end - HANDLE_FRACTION * length)
-    handle_across = across[handle_zone]
-    if len(handle_across) < 10:
+    handle_zone = (from_butt > BUTT_CLEARANCE) & (from_butt < HANDLE_FRACTION * length)
+    if handle_zone.sum() < 10:
         return PerceptionFailure("the handle is not in view", diag)
+    # The knife's plane of symmetry (the blade's), across the axis: each camera sees the blade's
+    # face on its side; cameras on both sides: halfway between the faces they see; on one side:
+    # that face less half a blade (HALF_BLADE).
+    cam_xy = np.array([f.mount.world_from_camera[:2, 3] for f in frames])
+    cam_side = np.sign((cam_xy - origin) @ normal)
+    blade = (from_butt > BLADE_ZONE[0] * length) & (from_butt < BLADE_ZONE[1] * length) & ~band
+    faces: dict[int, list[float]] = {}
+    for k in range(len(frames)):
+        sel = blade & (knife_cam == k)
+        if sel.sum() >= MIN_FACE_POINTS:
+            faces.setdefault(int(cam_side[k]), []).append(float(np.median(across[sel])))
+    if 1 in faces and -1 in faces:
+        plane: float | None = 0.5 * (float(np.mean(faces[1])) + float(np.mean(faces[-1])))
+    elif faces:
+        side = next(iter(faces))
+        plane = float(np.mean(faces[side])) - side * HALF_BLADE
+    else:
+        plane = None
+    diag["plane_offset"] = plane
     thickness = _thickness(across[handle_zone & ~band], across[handle_zone & band], frames,
-                           knife[handle_zone].mean(axis=0), diag)
-    width = _width_from_height(z_top - foam_z)
+                           knife[handle_zone].mean(axis=0), diag, plane)
+
+    # W: the knife's top above the foam (+ the slot's depth). The top is the handle's top
+    # face (dense, seen from above: z_top) unless the spine stands higher (a cleaver's or a
+    # chef's handle sits below its spine): the upper envelope of the blade along the axis.
+    bins = np.floor(from_butt / ENVELOPE_BIN).astype(np.int64)
+    ok = (bins >= 0) & (from_butt < length)
+    order = np.argsort(bins[ok], kind="stable")
+    env = []
+    if ok.any():
+        b_sorted, z_sorted = bins[ok][order], knife[ok, 2][order]
+        starts = np.flatnonzero(np.r_[True, np.diff(b_sorted) > 0])
+        counts = np.diff(np.r_[starts, len(b_sorted)])
+        maxima = np.maximum.reduceat(z_sorted, starts)
+        env = maxima[counts >= 3]
+    spine = float(np.percentile(env, ENVELOPE_PERCENTILE)) + SPINE_OFFSET if len(env) else z_top
+    top = spine if spine > z_top + SPINE_ABOVE else z_top
+    diag.update(spine_z=spine, top_from="spine" if top == spine else "handle top")
+    width = _width_from_height(top - foam_z)
     centre_xy = origin + 0.5 * (lo_end + hi_end) * axis
-    centre = (float(centre_xy[0]), float(centre_xy[1]), float(z_top - 0.5 * width))
+    centre = (float(centre_xy[0]), float(centre_xy[1]), float(top - 0.5 * width))
     diag.update(z_top=z_top, length_raw=length, thickness_raw=thickness)
 
     length_cm = float(np.clip(100 * length, MIN_LENGTH_CM, MAX_LENGTH_CM))

@@ -79,6 +79,12 @@ class Frame:
 _GL: list = []  # one GL context for every rig of this process
 
 
+def _abstract_scene(model: mujoco.MjModel) -> mujoco.MjvScene:
+    """MuJoCo's abstract scene for ``model``, room for every geom it can draw (its cost grows
+    with ``maxgeom``: 2000 cost 10-18 ms a scene, as much as a perception's rendering)."""
+    return mujoco.MjvScene(model, maxgeom=2 * model.ngeom + 64)
+
+
 def _gl_context(width: int, height: int):
     if not _GL:
         from mujoco.rendering.classic import gl_context
@@ -108,7 +114,7 @@ class CameraRig:
             quality.offsamples, quality.shadowsize = saved
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
         self.context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
-        self.scene = mujoco.MjvScene(model, maxgeom=2000)
+        self.scene = _abstract_scene(model)
         self.option = mujoco.MjvOption()
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
@@ -135,7 +141,7 @@ class CameraRig:
                     or not np.array_equal(old.mesh_face[f0:f0 + fn], model.mesh_face[g0:g0 + gn]):
                 mujoco.mjr_uploadMesh(model, self.context, i)
         self.model = model
-        self.scene = mujoco.MjvScene(model, maxgeom=2000)
+        self.scene = _abstract_scene(model)  # a fresh one: a kept one changes the depth by ulps
         self._board = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, BOARD_GEOM)
         return True
 
@@ -154,6 +160,8 @@ class CameraRig:
             raise ValueError(f"the scene has no camera {mount.name!r}")
         mujoco.mjv_updateScene(self.model, data, self.option, None, self.camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self.scene)
+        if self.scene.ngeom >= self.scene.maxgeom:
+            raise RuntimeError(f"the perception scene holds {self.scene.maxgeom} geoms, fewer than it draws")
         if self._board_hangs():
             for i in range(self.scene.ngeom):
                 g = self.scene.geoms[i]
