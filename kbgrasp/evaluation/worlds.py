@@ -248,7 +248,7 @@ def decisive_sentence(world: str, comparison: Mapping[str, Any]) -> str:
     hi = max(levels, key=lambda k: levels[k]["rate"])
     lo = min(levels, key=lambda k: levels[k]["rate"])
     fmt = lambda v: f"{v['successes']}/{v['trials']} = {100 * v['rate']:.0f} %"  # noqa: E731
-    return (f"{head}. Success depends most on the {name}: {hi} {fmt(levels[hi])}, {lo} {fmt(levels[lo])} "
+    return (f"{head}. Success depends most on the {name}: highest {hi} {fmt(levels[hi])}, lowest {lo} {fmt(levels[lo])} "
             f"(pooled over {len(fac['pooled_over'])} methods; the random candidate left out).")
 
 
