@@ -18,7 +18,7 @@ from kbgrasp.evaluation.claims import DOES_NOT, HOLDS, learning_claims, sweep_cl
 from kbgrasp.evaluation.trialcache import TrialCache, trial_key
 from kbgrasp.knife.dims import PRESETS
 from kbgrasp.knowledge.store import CandidateTable
-from kbgrasp.planner.interface import Choice, Outcome
+from kbgrasp.planner.interface import Outcome
 from kbgrasp.planner.replay import Query, request_of
 from kbgrasp.psi import SLICE_D, SLICE_G, SLICE_O, SLICE_T
 from kbgrasp.som.study.datasets import knife_like

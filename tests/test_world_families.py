@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kbgrasp.knife.dims import PRESETS, TRAINING_KNIVES, KnifeDims
+from kbgrasp.knife.dims import PRESETS, KnifeDims
 from kbgrasp.knife.families import FAMILIES, HELD_OUT_FAMILY, compatible_families
 from kbgrasp.knowledge.collection import Slot
 from kbgrasp.knowledge.keys import slot_key

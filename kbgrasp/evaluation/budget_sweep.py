@@ -36,7 +36,7 @@ from kbgrasp.evaluation.experiments import wilson_interval
 from kbgrasp.evaluation.trialcache import TrialCache, trial_key
 from kbgrasp.knife.dims import NOVEL_KNIVES, PRESETS, TRAINING_YAWS_DEG
 from kbgrasp.planner import baselines
-from kbgrasp.planner.build import NetworkParameters, fit_to_budget, scaled
+from kbgrasp.planner.build import NetworkParameters, fit_to_budget
 from kbgrasp.planner.interface import Request
 from kbgrasp.planner.ours import CodebookPlanner
 from kbgrasp.planner.replay import Query, request_of

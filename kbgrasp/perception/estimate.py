@@ -43,7 +43,7 @@ import trimesh
 from kbgrasp.knife.dims import MAX_LENGTH_CM, MIN_LENGTH_CM, KnifeDims
 from kbgrasp.knife.geometry import BOLSTER_LENGTH_FRACTION, HANDLE_LENGTH_FRACTION
 from kbgrasp.perception.known import off_robot, on_table
-from kbgrasp.perception.render import Frame, point_cloud
+from kbgrasp.perception.render import Frame
 from kbgrasp.sim.scene import Placement, slot_depth
 
 SMOOTH_RADIUS = 2  # [px] the spatial filter's neighbourhood: 5 x 5
