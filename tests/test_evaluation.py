@@ -336,7 +336,7 @@ def test_success_factors_find_the_factor_that_decides():
     equal = methods_equal(summaries)
     assert equal["equal"] and equal["best"] == "a"
     sentence = decisive_sentence("field", {"equal": equal, "factors": factors})
-    assert "come out equal" in sentence and "face toward the robot: +y face 48/48 = 100 %, -y face 0/48" in sentence
+    assert "come out equal" in sentence and "face toward the robot: highest +y face 48/48 = 100 %, lowest -y face 0/48" in sentence
     worse = {**summaries, "c": evaluation.summarize([_row(False)] * 40 + [_row(True)] * 8)}
     assert methods_equal(worse)["apart"] == ["c"]
 
