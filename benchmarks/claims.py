@@ -47,23 +47,10 @@ for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 NOTES = ROOT / "docs" / "paper-notes.md"
 BEGIN, END = "<!-- claims table: benchmarks/claims.py --write-notes -->", "<!-- end of the claims table -->"
-
-
-def _jsonable(obj):
-    from kbgrasp.som.study.convergence import Run
-
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items() if k != "runs"}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj if not isinstance(v, Run)]
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
 
 
 def write_notes(table: str, command: str) -> None:
@@ -284,7 +271,7 @@ def main(argv=None) -> int:  # noqa: C901 (one script, read top to bottom)
                     sets[f"collected seed {kb.seed} ({db.name})"] = kb.candidates().psi
             result = run_claims(sets, seeds=args.seeds, epochs=args.epochs)
             plot([(name, c["runs"]) for name, c in result["convergence"].items()], args.out / "convergence.png")
-            (args.out / "claims.json").write_text(json.dumps(_jsonable(result), indent=1) + "\n")
+            (args.out / "claims.json").write_text(json.dumps(jsonable(result), indent=1) + "\n")
             for name, rows in result["thirty_six"].items():
                 print(f"\nthe 36, {name}:")
                 for r in rows:

@@ -46,7 +46,6 @@ from kbgrasp.planner import baselines
 from kbgrasp.errors import UserError
 from kbgrasp.sim.execution import TrialResult
 from kbgrasp.knife.dims import PRESETS, TRAINING_KNIVES, KnifeDims, knife_label
-from kbgrasp.knife.geometry import build_knife
 from kbgrasp.knowledge.store import KnowledgeBase
 from kbgrasp.planner.interface import UserPlanner, learns, make_planner
 from kbgrasp.planner.ours import CodebookPlanner
@@ -161,37 +160,13 @@ def training_box() -> tuple[np.ndarray, np.ndarray]:
     return dims.min(axis=0), dims.max(axis=0)
 
 
-def buildable(dims: Sequence[float]) -> KnifeDims | None:
-    """``dims`` as a knife the scene can build, or None."""
-    try:
-        knife = KnifeDims(*map(float, dims))
-        build_knife(knife)
-    except ValueError:
-        return None
-    return knife
-
-
 def sample_knives(rng: np.random.Generator, n: int, margin: float, outside: bool) -> list[KnifeDims]:
     """``n`` random knives (dims rounded to 0.1 cm, as in the tables) uniform in the training
     box, or (``outside``) in the box stretched by ``margin`` of each bound but not inside the box."""
+    from kbgrasp.world.sampling import knives_in_box
+
     lo, hi = training_box()
-    if outside:
-        lo, hi = lo * (1 - margin), hi * (1 + margin)
-    inner_lo, inner_hi = training_box()
-    knives: list[KnifeDims] = []
-    for _ in range(1000 * max(n, 1)):
-        if len(knives) == n:
-            break
-        dims = np.round(rng.uniform(lo, hi), 1)
-        inside = bool(np.all((dims >= inner_lo) & (dims <= inner_hi)))
-        if inside == outside:
-            continue
-        knife = buildable(dims)
-        if knife is not None:
-            knives.append(knife)
-    if len(knives) < n:
-        raise ValueError(f"could not draw {n} buildable knives {'outside' if outside else 'inside'} the box")
-    return knives
+    return knives_in_box(rng, n, lo, hi, margin, outside, beyond_word="outside")
 
 
 def sweep_queries(rng: np.random.Generator, knives: Sequence[KnifeDims], n_yaws: int,

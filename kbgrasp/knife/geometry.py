@@ -26,7 +26,7 @@ from __future__ import annotations
 import functools
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -141,19 +141,24 @@ class KnifeGeometry:
         """Handle extent along z [m]."""
         return self.handle_z[1] - self.handle_z[0]
 
+    def _on_blade(self, x: float | np.ndarray) -> np.ndarray:
+        """``x`` as an array, checked to lie within :attr:`blade_x`."""
+        x = np.asarray(x, dtype=float)
+        heel, tip = self.blade_x
+        if np.any(x < heel - 1e-12) or np.any(x > tip + 1e-12):
+            raise ValueError(f"x must be within the blade [{heel:.4f}, {tip:.4f}] m")
+        return x
+
     def z_edge(self, x: float | np.ndarray) -> np.ndarray:
         """Height of the cutting edge at ``x`` along the blade [m].
 
         Raises:
             ValueError: some ``x`` lies outside :attr:`blade_x`.
         """
-        x = np.asarray(x, dtype=float)
-        heel, tip = self.blade_x
-        if np.any(x < heel - 1e-12) or np.any(x > tip + 1e-12):
-            raise ValueError(f"x must be within the blade [{heel:.4f}, {tip:.4f}] m")
+        x = self._on_blade(x)
         if self.outline is not None:
             return self.outline.edge(x)
-        return _edge_height(x, self.straight_edge_x[1], tip, self.edge_z, self.spine_z)
+        return _edge_height(x, self.straight_edge_x[1], self.blade_x[1], self.edge_z, self.spine_z)
 
     def z_spine(self, x: float | np.ndarray) -> np.ndarray:
         """Height of the spine at ``x`` along the blade [m] (+W/2 where it is straight).
@@ -161,10 +166,7 @@ class KnifeGeometry:
         Raises:
             ValueError: some ``x`` lies outside :attr:`blade_x`.
         """
-        x = np.asarray(x, dtype=float)
-        heel, tip = self.blade_x
-        if np.any(x < heel - 1e-12) or np.any(x > tip + 1e-12):
-            raise ValueError(f"x must be within the blade [{heel:.4f}, {tip:.4f}] m")
+        x = self._on_blade(x)
         if self.outline is not None:
             return self.outline.spine(x)
         return np.full_like(x, self.spine_z)
@@ -248,6 +250,18 @@ def _box(name: str, part: str, lo: tuple[float, ...], hi: tuple[float, ...]) -> 
     return CollisionBox(name, part, tuple(pos.tolist()), tuple(half.tolist()))
 
 
+def com_and_inertia(parts: Iterable[trimesh.Trimesh], mass: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centre of mass [m] and inertia about it [kg m^2] of the knife's part meshes (their
+    densities set) whose masses sum to ``mass``, both read-only."""
+    parts = list(parts)
+    com = sum(mesh.mass * mesh.center_mass for mesh in parts) / mass
+    at_com = trimesh.transformations.translation_matrix(com)
+    inertia = sum(mesh.moment_inertia_frame(at_com) for mesh in parts)
+    com.setflags(write=False)
+    inertia.setflags(write=False)
+    return com, inertia
+
+
 def check_shape_seed(shape_seed: object) -> int:
     """The seed as an int, if it is a non-negative integer (not a bool, not a float).
 
@@ -316,9 +330,7 @@ def _build_knife(dims: KnifeDims, family: str, shape_seed: int) -> KnifeGeometry
 
     part_mass = {name: float(mesh.mass) for name, mesh in parts.items()}
     mass = sum(part_mass.values())
-    com = sum(mesh.mass * mesh.center_mass for mesh in parts.values()) / mass
-    at_com = trimesh.transformations.translation_matrix(com)
-    inertia = sum(mesh.moment_inertia_frame(at_com) for mesh in parts.values())
+    com, inertia = com_and_inertia(parts.values(), mass)
 
     half_t = BLADE_THICKNESS_M / 2
     collision = (
@@ -328,8 +340,6 @@ def _build_knife(dims: KnifeDims, family: str, shape_seed: int) -> KnifeGeometry
         _box("handle_0", "handle", (butt, -thickness / 2, handle_z[0]),
              (bolster_back, thickness / 2, handle_z[1])),
     )
-    com.setflags(write=False)
-    inertia.setflags(write=False)
     return KnifeGeometry(
         dims=dims,
         mesh=trimesh.boolean.union(list(parts.values())),

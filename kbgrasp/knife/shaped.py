@@ -37,6 +37,7 @@ from kbgrasp.knife.geometry import (
     BOLSTER_THICKNESS_FRACTION,
     CollisionBox,
     KnifeGeometry,
+    com_and_inertia,
     _box,
     _slab,
 )
@@ -107,17 +108,13 @@ def build_shaped(dims: KnifeDims, shape: KnifeShape, family: str, shape_seed: in
 
     part_mass = {name: float(parts[name].mass) if name in parts else 0.0 for name in PARTS}
     mass = sum(part_mass.values())
-    com = sum(mesh.mass * mesh.center_mass for mesh in parts.values()) / mass
-    at_com = trimesh.transformations.translation_matrix(com)
-    inertia = sum(mesh.moment_inertia_frame(at_com) for mesh in parts.values())
+    com, inertia = com_and_inertia(parts.values(), mass)
 
     collision = [*blade_boxes(outline, shape.blade_thickness_m / 2)]
     if has_bolster:
         collision.append(_box("bolster", "bolster", (handle_end, -bolster_thickness / 2, handle_z[0]),
                               (heel, bolster_thickness / 2, handle_z[1])))
     collision.extend(handle_boxes(shape.section, (butt, handle_end), handle_z, thickness))
-    com.setflags(write=False)
-    inertia.setflags(write=False)
     return KnifeGeometry(
         dims=dims,
         mesh=trimesh.boolean.union([parts[name] for name in PARTS if name in parts]),

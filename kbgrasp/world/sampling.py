@@ -198,10 +198,17 @@ def held_out_knives(rng: np.random.Generator, n: int) -> list[KnifeDims]:
 def box_knives(rng: np.random.Generator, n: int, beyond: bool) -> list[KnifeDims]:
     """``n`` random knives (dims to 0.1 cm) uniform inside the field world's dims box, or
     (``beyond``) in the box stretched by :data:`BEYOND_MARGIN` and not inside it."""
+    return knives_in_box(rng, n, np.array(BOX_LOW_CM), np.array(BOX_HIGH_CM), BEYOND_MARGIN, beyond)
+
+
+def knives_in_box(rng: np.random.Generator, n: int, lo: np.ndarray, hi: np.ndarray, margin: float,
+                  beyond: bool, beyond_word: str = "beyond") -> list[KnifeDims]:
+    """``n`` buildable knives (dims rounded to 0.1 cm) drawn uniformly inside the dims box
+    [``lo``, ``hi``] [cm], or (``beyond``) in the box stretched by ``margin`` of each bound and
+    not inside it (rejection sampling); ``beyond_word`` names the outer region in the error."""
     from kbgrasp.knife.geometry import build_knife
 
-    lo, hi = np.array(BOX_LOW_CM), np.array(BOX_HIGH_CM)
-    out_lo, out_hi = (lo * (1 - BEYOND_MARGIN), hi * (1 + BEYOND_MARGIN)) if beyond else (lo, hi)
+    out_lo, out_hi = (lo * (1 - margin), hi * (1 + margin)) if beyond else (lo, hi)
     knives: list[KnifeDims] = []
     for _ in range(1000 * max(n, 1)):
         if len(knives) == n:
@@ -217,7 +224,7 @@ def box_knives(rng: np.random.Generator, n: int, beyond: bool) -> list[KnifeDims
             continue
         knives.append(knife)
     if len(knives) < n:
-        raise ValueError(f"could not draw {n} buildable knives {'beyond' if beyond else 'inside'} the box")
+        raise ValueError(f"could not draw {n} buildable knives {beyond_word if beyond else 'inside'} the box")
     return knives
 
 
