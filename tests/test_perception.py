@@ -54,6 +54,31 @@ def test_window_is_the_full_images_pixels(paper_scene):
     np.testing.assert_allclose(rig.true_depth(data, mount, (u0, v0, w, h)), full[v0:v0 + h, u0:u0 + w], atol=1e-5)
 
 
+def test_the_floor_drawn_as_a_box_gives_the_planes_depth(paper_scene, monkeypatch):
+    """The perception passes draw each plane (the floor) as a box out past the sensor's range
+    (MuJoCo's plane is some 10^4 quads): every pixel the sensor can measure has the plane's depth."""
+    data = paper_scene.new_data()
+    rig = rig_for(paper_scene.model)
+    mount = CAMERAS[1]
+    boxed = rig.true_depth(data, mount, scale=2)
+    monkeypatch.setattr(rig, "_planes_as_boxes", lambda mount: None)
+    plane = rig.true_depth(data, mount, scale=2)
+    seen = (plane <= mount.sensor.max_range) | (boxed <= mount.sensor.max_range)
+    assert seen.mean() > 0.5 and (plane[seen] > 1.3).mean() > 0.3  # much of it is the floor
+    np.testing.assert_allclose(boxed[seen], plane[seen], atol=1e-5)
+
+
+def test_no_site_is_drawn(paper_scene):
+    """Sites are markers (the knife's centre of mass, its box centre), nothing a camera sees."""
+    import mujoco
+
+    rig = rig_for(paper_scene.model)
+    assert paper_scene.model.nsite > 0
+    rig._update(paper_scene.new_data(), CAMERAS[0], depth=True)
+    kinds = {int(rig.scene.geoms[i].objtype) for i in range(rig.scene.ngeom)}
+    assert int(mujoco.mjtObj.mjOBJ_SITE) not in kinds and int(mujoco.mjtObj.mjOBJ_GEOM) in kinds
+
+
 def test_sensor_model_is_seeded_and_follows_the_sheet():
     mount = CAMERAS[0]
     depth = np.full((200, 300), 1.0, dtype=np.float32)

@@ -43,7 +43,7 @@ import trimesh
 from kbgrasp.knife.dims import MAX_LENGTH_CM, MIN_LENGTH_CM, KnifeDims
 from kbgrasp.knife.geometry import BOLSTER_LENGTH_FRACTION, HANDLE_LENGTH_FRACTION
 from kbgrasp.perception.known import off_robot, on_table
-from kbgrasp.perception.render import Frame
+from kbgrasp.perception.render import Frame, flat_rays, ray_heights
 from kbgrasp.sim.scene import Placement, slot_depth
 
 SMOOTH_RADIUS = 2  # [px] the spatial filter's neighbourhood: 5 x 5
@@ -194,13 +194,14 @@ def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarra
         # Heights first, on the whole window (cheap); the filter and the points only where
         # something may stand: the raw height within 3 sigma of the threshold (the filter
         # moves a pixel by far less; the table's pixels, most of a window, are left out).
-        rays = frame.rays()
         cam_pos = frame.mount.world_from_camera[:3, 3]
-        raw = np.float32(cam_pos[2]) + frame.depth * rays[..., 2]
-        may = frame.valid & (raw > TABLE_MARGIN) & (raw < MAX_OBJECT_Z + 0.05)
-        v, u = np.nonzero(may)
+        u0, v0 = frame.origin
+        h, w = frame.depth.shape
+        raw = np.float32(cam_pos[2]) + frame.depth * ray_heights(frame.mount)[v0:v0 + h, u0:u0 + w]
+        may = (raw > TABLE_MARGIN) & (raw < MAX_OBJECT_Z + 0.05) & frame.valid
+        v, u = np.divmod(np.flatnonzero(may), w)
         z = _smooth_at(frame.depth, v, u).astype(np.float64)
-        ray = rays[v, u].astype(np.float64)
+        ray = flat_rays(frame.mount)[(v + v0) * frame.mount.sensor.width + (u + u0)].astype(np.float64)
         height = cam_pos[2] + z * ray[:, 2]
         sigma = frame.mount.sensor.depth_rms(z)
         above = (height > 3.0 * sigma + TABLE_MARGIN) & (height < MAX_OBJECT_Z)
@@ -246,7 +247,11 @@ def wide_tops(pts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
         other_have = pad_have[1 + du:1 + du + shape[0], 1 + dv:1 + dv + shape[1]]
         level &= ~other_have | (np.abs(other - top) < LEVEL_STEP)
     level = scipy.ndimage.binary_closing(level)  # single cells lost to the noise
-    wide = scipy.ndimage.binary_opening(level, structure=_disk(0.5 * WIDE_TOP / BOARD_CELL))
+    disk = _disk(0.5 * WIDE_TOP / BOARD_CELL)
+    wide = scipy.ndimage.binary_erosion(level, structure=disk)  # the opening's erosion ...
+    if not wide.any():  # (no board: nothing to dilate)
+        return []
+    wide = scipy.ndimage.binary_dilation(wide, structure=disk)  # ... and its dilation
     labels, n = scipy.ndimage.label(wide)
     out = []
     for label in range(1, n + 1):

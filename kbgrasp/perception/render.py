@@ -30,6 +30,7 @@ lies on the table beside the foam and is drawn; the estimator tells it from the 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -45,6 +46,8 @@ FIND_GROW = 0.03  # [m] that box grown by this (what one camera sees of an objec
 FIND_HEIGHT = 0.004  # [m] above the table: something stands there
 FIND_MAX_HEIGHT = 0.40  # [m]
 BOARD_RESTS = 0.002  # [m] a board whose bottom is no higher lies on the table
+PLANE_REACH_MARGIN = 1.0  # [m] a plane drawn as a box reaches this beyond the farthest point the sensor measures
+PLANE_BOX_HALF = 0.1  # [m] that box's half height (below the plane)
 
 
 @dataclass(frozen=True)
@@ -116,6 +119,7 @@ class CameraRig:
         self.context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
         self.scene = _abstract_scene(model)
         self.option = mujoco.MjvOption()
+        self.option.sitegroup[:] = 0  # sites are markers (a knife's centre of mass, its box centre), nothing a camera sees
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._board = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, BOARD_GEOM)
@@ -153,7 +157,7 @@ class CameraRig:
         bottom = self.model.body_pos[body][2] + self.model.geom_pos[self._board][2] - self.model.geom_size[self._board][2]
         return bool(bottom > BOARD_RESTS)
 
-    def _update(self, data: mujoco.MjData, mount: CameraMount) -> None:
+    def _update(self, data: mujoco.MjData, mount: CameraMount, depth: bool = False) -> None:
         _gl_context(0, 0)
         self.camera.fixedcamid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, mount.name)
         if self.camera.fixedcamid < 0:
@@ -167,6 +171,28 @@ class CameraRig:
                 g = self.scene.geoms[i]
                 if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid == self._board:
                     g.pos[:] = (0.0, 0.0, -100.0)  # out of every camera's view
+        if depth:
+            self._planes_as_boxes(mount)
+
+    def _planes_as_boxes(self, mount: CameraMount) -> None:
+        """Each plane (the floor) drawn as a box whose top face is the plane, out to where the
+        sensor still gives depth: MuJoCo draws an infinite plane as a grid of some 10^4 quads,
+        which cost llvmpipe 3 ms a pass (as much as the rest of the scene); a box is 12
+        triangles. The depth of every pixel nearer than the maximum range is the same (to a
+        float's rounding, 1e-6 m; tested); beyond it the sensor gives none."""
+        s = mount.sensor
+        # The farthest point of depth max_range in view: the frame's corner ray.
+        corner = math.hypot(1.0, 0.5 * s.width / s.focal_px, 0.5 * s.height / s.focal_px)
+        reach = s.max_range * corner + float(np.linalg.norm(mount.pos)) + PLANE_REACH_MARGIN
+        for i in range(self.scene.ngeom):
+            g = self.scene.geoms[i]
+            if g.type != mujoco.mjtGeom.mjGEOM_PLANE:
+                continue
+            half = [float(g.size[k]) if g.size[k] > 0 else reach for k in (0, 1)]
+            normal = np.asarray(g.mat).reshape(3, 3)[:, 2]
+            g.type, g.dataid = mujoco.mjtGeom.mjGEOM_BOX, -1
+            g.size[:] = (half[0], half[1], PLANE_BOX_HALF)
+            g.pos[:] = np.asarray(g.pos) - PLANE_BOX_HALF * normal
 
     def _window(self, mount: CameraMount, u0: int, v0: int, w: int, h: int, scale: int) -> mujoco.MjrRect:
         """Narrow the camera's frustum to pixels [u0, u0 + w*scale) x [v0, v0 + h*scale)."""
@@ -187,12 +213,16 @@ class CameraRig:
         (default: the full frame)."""
         s = mount.sensor
         u0, v0, w, h = window or (0, 0, s.width // scale, s.height // scale)
-        self._update(data, mount)
+        self._update(data, mount, depth=True)
         rect = self._window(mount, u0, v0, w, h, scale)
         self._segment(True)  # flat colours: nothing of the lighting is computed (as mujoco.Renderer's depth)
+        from OpenGL import GL  # after the context is made: it picks PyOpenGL's platform (EGL)
+
+        GL.glColorMask(GL.GL_FALSE, GL.GL_FALSE, GL.GL_FALSE, GL.GL_FALSE)  # depth only: no colour written
         try:
             mujoco.mjr_render(rect, self.scene, self.context)
         finally:
+            GL.glColorMask(GL.GL_TRUE, GL.GL_TRUE, GL.GL_TRUE, GL.GL_TRUE)
             self._segment(False)
         buffer = np.empty((h, w), dtype=np.float32)
         mujoco.mjr_readPixels(None, buffer, rect, self.context)
@@ -218,9 +248,11 @@ class CameraRig:
         for mount in self.mounts:
             coarse = self.true_depth(data, mount, scale=COARSE)
             rays = coarse_rays(mount)[:coarse.shape[0], :coarse.shape[1]]
-            pts = mount.world_from_camera[:3, 3] + coarse[..., None] * rays
-            above = (pts[..., 2] > FIND_HEIGHT) & (pts[..., 2] < FIND_MAX_HEIGHT) & on_table(pts)
-            pts = pts[above]
+            pos = mount.world_from_camera[:3, 3]
+            height = pos[2] + coarse * rays[..., 2]  # the height first: most pixels are the table or the floor
+            above = (height > FIND_HEIGHT) & (height < FIND_MAX_HEIGHT)
+            pts = pos + coarse[above][:, None] * rays[above]
+            pts = pts[on_table(pts)]
             pts = pts[off_robot(pts)]
             if len(pts):
                 return np.array([pts.min(axis=0) - FIND_GROW, pts.max(axis=0) + FIND_GROW])
@@ -286,8 +318,9 @@ def sensor_depth(depth: np.ndarray, mount: CameraMount, rng: np.random.Generator
     noisy = z + rng.standard_normal(z.shape, dtype=np.float32) * s.depth_rms(z).astype(np.float32)
     noisy = np.round(noisy / np.float32(s.depth_unit)) * np.float32(s.depth_unit)
     valid = (z >= s.min_range) & (z <= s.max_range)
-    cols = u0 + np.arange(z.shape[1], dtype=np.float32)[None, :]
-    valid &= cols >= s.left_band_px(np.maximum(z, np.float32(1e-6)))
+    if u0 < s.left_band_px(s.min_range):  # a window right of the widest band (at the minimum range) has none
+        cols = u0 + np.arange(z.shape[1], dtype=np.float32)[None, :]
+        valid &= cols >= s.left_band_px(np.maximum(z, np.float32(1e-6)))
     edge = _depth_edges(z, s.edge_jump)
     near_edge = _dilate(edge) & ~edge
     valid &= ~edge & ~(near_edge & (rng.random(z.shape, dtype=np.float32) < s.edge_drop_extra))
@@ -328,6 +361,21 @@ def pixel_rays(mount: CameraMount) -> np.ndarray:
         cam = np.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], np.ones_like(u)], axis=-1)
         rays = _RAYS[key] = (cam @ mount.world_from_camera[:3, :3].T).astype(np.float32)
     return rays
+
+
+def flat_rays(mount: CameraMount) -> np.ndarray:
+    """(H * W, 3) :func:`pixel_rays` by the pixel's index v * W + u (contiguous, cached)."""
+    return pixel_rays(mount).reshape(-1, 3)
+
+
+def ray_heights(mount: CameraMount) -> np.ndarray:
+    """(H, W) the world z of each pixel's ray (contiguous, cached): a pixel at depth z lies at
+    height camera z + z * ray_heights."""
+    key = ("z", mount.name, mount.pos, mount.target, mount.sensor)
+    heights = _RAYS.get(key)
+    if heights is None:
+        heights = _RAYS[key] = np.ascontiguousarray(pixel_rays(mount)[..., 2])
+    return heights
 
 
 def coarse_rays(mount: CameraMount) -> np.ndarray:
