@@ -174,12 +174,17 @@ def _smooth_at(depth: np.ndarray, v: np.ndarray, u: np.ndarray, radius: int = SM
     own = flat[centre]
     total = np.zeros(len(own), dtype=np.float32)
     count = np.zeros(len(own), dtype=np.float32)
+    diff = np.empty(len(own), dtype=np.float32)
+    near = np.empty(len(own), dtype=np.float32)
     jump32 = np.float32(jump)
     for dv in range(-radius, radius + 1):
         for du in range(-radius, radius + 1):
             other = flat[centre + (dv * stride + du)]
-            near = np.abs(other - own) < jump32  # an invalid neighbour (0) is never near
-            total += other * near
+            np.subtract(other, own, out=diff)
+            np.abs(diff, out=diff)
+            np.less(diff, jump32, out=near, casting="unsafe")  # an invalid neighbour (0) is never near
+            other *= near
+            total += other
             count += near
     return total / np.maximum(count, np.float32(1.0))
 
@@ -214,6 +219,19 @@ def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarra
     keep = on_table(pts)
     keep[keep] = off_robot(pts[keep])
     return pts[keep], sigma[keep], cam[keep]
+
+
+def _pct(x: np.ndarray, q: float) -> float:
+    """``np.percentile(x, q)`` of a 1-D array (its 'linear' method, the same value) without its
+    generic machinery, which cost more than the partition on these few-thousand-point arrays."""
+    n = len(x)
+    virtual = (n - 1) * (q / 100.0)
+    lo = int(np.floor(virtual))
+    hi = min(lo + 1, n - 1)
+    part = np.partition(x, (lo, hi)) if hi > lo else np.partition(x, lo)
+    a, b = float(part[lo]), float(part[hi])
+    t = virtual - lo
+    return b - (b - a) * (1.0 - t) if t >= 0.5 else a + (b - a) * t
 
 
 def _disk(radius_cells: float) -> np.ndarray:
@@ -353,7 +371,7 @@ def _outer_mode(v: np.ndarray, bin_m: float = 0.0005) -> float:
     bins = np.arange(0.0, v.max() + 3 * bin_m, bin_m)
     counts, edges = np.histogram(v, bins)
     counts = scipy.ndimage.gaussian_filter1d(counts.astype(float), 2.0)
-    far = edges[:-1] >= 0.5 * np.percentile(v, 90)
+    far = edges[:-1] >= 0.5 * _pct(v, 90)
     i = int(np.flatnonzero(far)[np.argmax(counts[far])])
     return float(0.5 * (edges[i] + edges[i + 1]))
 
@@ -376,28 +394,29 @@ def _dropped_width(frames: list[Frame], point: np.ndarray, outward: np.ndarray |
 
 
 def _thickness(side: np.ndarray, top: np.ndarray, frames: list[Frame], at: np.ndarray,
-               diag: dict[str, Any], plane: float | None = None) -> float:
+               diag: dict[str, Any], plane: float | None = None, two_sides: bool = True) -> float:
     """T from the handle's points across the axis: ``side`` (below the top band: its side faces)
-    and ``top`` (its top face). Both sides seen: the distance between the two faces (their
-    medians). One side seen: from that face to the top face's far rim, which the sensor drops
-    by (1 + edge_drop_extra) pixels (put back)."""
+    and ``top`` (its top face). Both sides seen (``two_sides``: cameras on both sides of the
+    knife saw them): the distance between the two faces (their medians). One side seen: from
+    that face to the top face's far rim, which the sensor drops by (1 + edge_drop_extra) pixels
+    (put back)."""
     pos, neg = side[side > 0], side[side < 0]
-    if min(len(pos), len(neg)) >= MIN_FACE_POINTS and np.median(pos) - np.median(neg) > 0.004:
+    if two_sides and min(len(pos), len(neg)) >= MIN_FACE_POINTS and np.median(pos) - np.median(neg) > 0.004:
         diag["thickness_from"] = "two faces"
         return _outer_mode(pos) + _outer_mode(-neg)
     if len(top) < 10:
-        return float(np.percentile(side, 99) - np.percentile(side, 1)) if len(side) >= 10 else 0.0
+        return float(_pct(side, 99) - _pct(side, 1)) if len(side) >= 10 else 0.0
     if len(pos) >= len(neg):  # the +side face is seen: the far rim is the top's most negative
-        face = _outer_mode(pos) if len(pos) >= MIN_FACE_POINTS else float(np.percentile(top, 99))
-        rim = float(np.percentile(top, 1))
+        face = _outer_mode(pos) if len(pos) >= MIN_FACE_POINTS else _pct(top, 99)
+        rim = _pct(top, 1)
     else:
-        face = -_outer_mode(-neg) if len(neg) >= MIN_FACE_POINTS else float(np.percentile(top, 1))
-        rim = float(np.percentile(top, 99))
+        face = -_outer_mode(-neg) if len(neg) >= MIN_FACE_POINTS else _pct(top, 1)
+        rim = _pct(top, 99)
     seen = pos if len(pos) >= len(neg) else -neg
-    spread = float(np.percentile(seen, 75) - np.percentile(seen, 25)) if len(seen) >= MIN_FACE_POINTS else 0.0
+    spread = float(_pct(seen, 75) - _pct(seen, 25)) if len(seen) >= MIN_FACE_POINTS else 0.0
     # How much of the way from the seen side to the far rim the top band spans: all of it on a
     # flat top (its near rim is the side face), less where a rounded side bulges out past it.
-    share = float(np.percentile(top, 99) - np.percentile(top, 1)) / max(abs(face - rim), 1e-6)
+    share = float(_pct(top, 99) - _pct(top, 1)) / max(abs(face - rim), 1e-6)
     diag.update(face_spread=spread, top_share=share)
     from_top = abs(face - rim) + _dropped_width(frames, at)
     mirrored = 2.0 * abs(face - plane) if plane is not None else 0.0
@@ -428,7 +447,7 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     for label in np.flatnonzero(sizes >= MIN_POINTS):  # the noise's many small clusters never scanned
         member = labels == label
         z = pts[member, 2]
-        top = float(np.percentile(z, 98))
+        top = _pct(z, 98)
         highest = max(highest, top)
         # A knife's top (its spine and its handle's top) is at most T wide; a board's or a
         # box's top is wider: the minor extent of the top band tells them apart.
@@ -438,7 +457,7 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
         centred = band - band.mean(axis=0)
         minor = np.linalg.svd(centred, full_matrices=False)[2][1]
         across = centred @ minor
-        if float(np.percentile(across, 99) - np.percentile(across, 1)) > MAX_TOP_WIDTH:
+        if float(_pct(across, 99) - _pct(across, 1)) > MAX_TOP_WIDTH:
             continue
         if member.sum() > best_top:  # the largest such object (the knife and its foam)
             best, best_top = label, member.sum()
@@ -467,7 +486,7 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
         return PerceptionFailure(f"only the foam block is in view ({len(knife)} points above it)", diag)
 
     # Axis: the top band (spine + handle top) and everything else by a first principal axis.
-    z_top = _mode(knife[:, 2][knife[:, 2] > np.percentile(knife[:, 2], 80)])
+    z_top = _mode(knife[:, 2][knife[:, 2] > _pct(knife[:, 2], 80)])
     band = knife[:, 2] > z_top - TOP_BAND
     xy = knife[:, :2]
     centre0 = xy[band].mean(axis=0)
@@ -497,7 +516,7 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
         if len(z) <= 10:
             score.append(0.0)
             continue
-        own = z > np.percentile(z, 98) - TOP_BAND
+        own = z > _pct(z, 98) - TOP_BAND
         a = across[in_zone][own]
         score.append(float(np.std(a)) * len(a) if len(a) > 2 else 0.0)
     handle_low = score[0] >= score[1]
@@ -542,7 +561,7 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     t = along * (1.0 if handle_low else -1.0)  # from the butt's side toward the tip
     t_tip = float(t.max())
     near_tip = knife[t > t_tip - TIP_ZONE, 2]
-    front = float(np.percentile(near_tip, 98) - np.percentile(near_tip, 2)) if len(near_tip) >= 5 else 0.0
+    front = float(_pct(near_tip, 98) - _pct(near_tip, 2)) if len(near_tip) >= 5 else 0.0
     diag["tip_front_m"] = front
     if front > FRONT_FACE:
         tip_out = _dropped_width(frames, knife[tip_i], outward=tip_dir)
@@ -552,10 +571,10 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     # axis: its end is a low percentile of the points near it, not their extreme.
     if handle_low:
         near_butt = along[along < lo_end + BUTT_ZONE]
-        lo_end = float(np.percentile(near_butt, BUTT_PERCENTILE))
+        lo_end = _pct(near_butt, BUTT_PERCENTILE)
     else:
         near_butt = along[along > hi_end - BUTT_ZONE]
-        hi_end = float(np.percentile(near_butt, 100.0 - BUTT_PERCENTILE))
+        hi_end = _pct(near_butt, 100.0 - BUTT_PERCENTILE)
     lo_end -= butt_out if handle_low else tip_out
     hi_end += tip_out if handle_low else butt_out
     length = hi_end - lo_end
@@ -586,8 +605,12 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     else:
         plane = None
     diag["plane_offset"] = plane
+    # Both sides of the handle are seen only by cameras on both sides of the knife (one camera's
+    # view of a rounded handle spans its near side and, past the top, a shoulder of the far one).
+    side_cams = np.unique(knife_cam[handle_zone & ~band])
+    two_sides = len({int(cam_side[k]) for k in side_cams}) == 2
     thickness = _thickness(across[handle_zone & ~band], across[handle_zone & band], frames,
-                           knife[handle_zone].mean(axis=0), diag, plane)
+                           knife[handle_zone].mean(axis=0), diag, plane, two_sides)
 
     # W: the knife's top above the foam (+ the slot's depth). The top is the handle's top
     # face (dense, seen from above: z_top) unless the spine stands higher (a cleaver's or a
@@ -602,7 +625,7 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
         counts = np.diff(np.r_[starts, len(b_sorted)])
         maxima = np.maximum.reduceat(z_sorted, starts)
         env = maxima[counts >= 3]
-    spine = float(np.percentile(env, ENVELOPE_PERCENTILE)) + SPINE_OFFSET if len(env) else z_top
+    spine = _pct(env, ENVELOPE_PERCENTILE) + SPINE_OFFSET if len(env) else z_top
     top = spine if spine > z_top + SPINE_ABOVE else z_top
     diag.update(spine_z=spine, top_from="spine" if top == spine else "handle top")
     width = _width_from_height(top - foam_z)

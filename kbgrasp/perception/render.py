@@ -214,6 +214,8 @@ class CameraRig:
         s = mount.sensor
         u0, v0, w, h = window or (0, 0, s.width // scale, s.height // scale)
         self._update(data, mount, depth=True)
+        # This rig's offscreen buffer again: another rig of the process (made or freed since) binds its own.
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
         rect = self._window(mount, u0, v0, w, h, scale)
         self._segment(True)  # flat colours: nothing of the lighting is computed (as mujoco.Renderer's depth)
         from OpenGL import GL  # after the context is made: it picks PyOpenGL's platform (EGL)
@@ -236,6 +238,7 @@ class CameraRig:
         """The full-frame colour image (H, W, 3)."""
         s = mount.sensor
         self._update(data, mount)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
         rect = self._window(mount, 0, 0, s.width, s.height, 1)
         mujoco.mjr_render(rect, self.scene, self.context)
         buffer = np.empty((s.height, s.width, 3), dtype=np.uint8)
