@@ -206,7 +206,7 @@ def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarra
         may = (raw > TABLE_MARGIN) & (raw < MAX_OBJECT_Z + 0.05) & frame.valid
         v, u = np.divmod(np.flatnonzero(may), w)
         z = _smooth_at(frame.depth, v, u).astype(np.float64)
-        ray = flat_rays(frame.mount)[(v + v0) * frame.mount.sensor.width + (u + u0)].astype(np.float64)
+        ray = np.take(flat_rays(frame.mount), (v + v0) * frame.mount.sensor.width + (u + u0), axis=0).astype(np.float64)
         height = cam_pos[2] + z * ray[:, 2]
         sigma = frame.mount.sensor.depth_rms(z)
         above = (height > 3.0 * sigma + TABLE_MARGIN) & (height < MAX_OBJECT_Z)
