@@ -61,6 +61,7 @@ def test_board_force_ignores_the_hand_touching_the_board():
     assert sim.hand_touches_board()
     force, parts = sim.board_force()
     assert force == 0.0 and parts == set()
+    assert sim.board_touches() == (set(), True)  # the stroke's one-pass check says the same
     scene.set_board_collision(False)
 
 
@@ -79,11 +80,36 @@ def test_the_board_touch_sensor_reads_what_the_contact_scan_sums():
     protocols.lift_out(sim, protocols.CUT_LIFT)
     scene.set_board_collision(True)
     pressed = []
+    checks = []
     for _ in range(40):  # lower the held knife onto the board and lean on it
         sim.nudge_palm(np.array([0.0, 0.0, -0.002]))
         pressed += sim.run_sampled(sim.control_dt, lambda: (sim.board_force_total(), sim.board_force()[0]))
+        checks.append((sim.board_touches(), (sim.board_force()[1], sim.hand_touches_board())))
     scene.set_board_collision(False)
     touching = [(a, b) for a, b in pressed if b > 0.0]
     assert len(touching) > 20, "the edge never reached the board"
     assert all(a == b for a, b in pressed)
     assert not sim.hand_touches_board()
+    assert all(one == both for one, both in checks)  # board_touches: the stroke's check, in one pass
+    assert any(one[0] == {"blade"} for one, _ in checks)
+
+
+def test_slip_is_knife_in_palm_against_the_reference_to_the_bit():
+    """The slip monitor's written-out arithmetic gives what knife_in_palm, the norm and
+    rotation_angle give (slip metrics are compared exactly by the regression fixture)."""
+    from kbgrasp.sim.execution import Simulation, _reach_and_grasp
+    from kbgrasp.sim.grasp import rotation_angle
+
+    scene = build_scene(Placement(PRESETS["train-2"], 130.0))
+    sim = Simulation(scene)
+    _reach_and_grasp(sim, scripted_grasp(scene.pose, Task.DELIVERY), 0.08)
+    sim.set_reference()
+    seen = []
+    for _ in range(6):
+        sim.move_palm(np.array([0.0, 0.01, 0.02]), 0.1)
+        pos, mat = sim.knife_in_palm()
+        expected = (float(np.linalg.norm(pos - sim.reference[0])), rotation_angle(sim.reference[1], mat))
+        assert sim.slip() == expected
+        assert sim.knife_height() == sim.knife_pose()[0][2]
+        seen.append(expected)
+    assert max(s for s, _ in seen) > 0.0  # the knife did move in the hand: the check compared something

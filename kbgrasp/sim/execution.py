@@ -16,13 +16,14 @@ fails the trial with its reason. Nothing here draws random numbers.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from kbgrasp.sim.grasp import Grasp, pose_in_frame, rotation_angle
+from kbgrasp.sim.grasp import Grasp, pose_in_frame
 from kbgrasp.robot.hand import BarrettHandController, FingerState
 from kbgrasp.sim.ik import PalmIK
 from kbgrasp.sim.motion import JointPath, PathError, straight_path
@@ -113,6 +114,15 @@ class Simulation:
         self._fault_warnings = np.array([int(w) for w in FAULT_WARNINGS])
         self._warning_counts = self.data.warning.number  # a view: MuJoCo counts into it
         self._elliptic = self.model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        # Views into data, made once: each attribute access on MjData builds a new array
+        # object, which the per-update monitors would otherwise pay for every call.
+        self._qpos = self.data.qpos
+        self._ctrl = self.data.ctrl
+        self._xpos, self._xmat = self.data.xpos, self.data.xmat
+        self._site_xpos, self._site_xmat = self.data.site_xpos, self.data.site_xmat
+        arm = self._arm_act
+        contiguous = bool(np.all(np.diff(arm) == 1))
+        self._arm_ctrl = slice(int(arm[0]), int(arm[-1]) + 1) if contiguous else arm
         self.control_steps = max(1, int(round(CONTROL_PERIOD / self.model.opt.timestep)))
 
     @property
@@ -140,7 +150,7 @@ class Simulation:
         period = self.control_dt
         for k in range(max(1, int(round(duration / period)))):
             if path is not None:
-                self.data.ctrl[self._arm_act] = path.at((k + 1) * period)
+                self._ctrl[self._arm_ctrl] = path.at((k + 1) * period)
             self._step(self.control_steps)
             self._check_faults()
             self._record()
@@ -199,7 +209,7 @@ class Simulation:
                 **{f"f{i + 1}_speed": v for i, v in enumerate(speed)}}
 
     def _check_faults(self) -> None:
-        if not np.isfinite(self.data.qpos.sum()):  # a NaN or inf anywhere makes the sum one
+        if not math.isfinite(self._qpos.sum()):  # a NaN or inf anywhere makes the sum one
             raise StageFailure(self.stage, "simulation fault: NaN in qpos")
         counts = self._warning_counts[self._fault_warnings]
         if counts.any():
@@ -263,19 +273,34 @@ class Simulation:
         self.reference = self.knife_in_palm()
 
     def slip(self) -> tuple[float, float]:
-        """Knife motion in the hand since the reference: ([m] at the bbox centre, [rad])."""
-        pos, mat = self.knife_in_palm()
+        """Knife motion in the hand since the reference: ([m] at the bbox centre, [rad]).
+
+        The slip monitors call this after every control update, so it is knife_in_palm,
+        the norm and rotation_angle written out on the cached views: the same arithmetic
+        in the same order, identical to the bit."""
+        palm_t = self._site_xmat[self._palm].reshape(3, 3).T
+        pos = palm_t @ (self._xpos[self._knife] - self._site_xpos[self._palm])
+        mat = palm_t @ self._xmat[self._knife].reshape(3, 3)
         ref_pos, ref_mat = self.reference
-        return float(np.linalg.norm(pos - ref_pos)), rotation_angle(ref_mat, mat)
+        d = pos - ref_pos
+        cos = ((ref_mat.T @ mat).trace() - 1.0) / 2.0
+        return math.sqrt(d.dot(d)), float(np.arccos(min(max(cos, -1.0), 1.0)))
+
+    def knife_height(self) -> float:
+        """[m] the knife frame's height (the z of :meth:`knife_pose`, without the copies)."""
+        return float(self._xpos[self._knife, 2])
 
     def knife_contacts(self, hand: bool | None = None) -> list[tuple[str, str, float, np.ndarray]]:
         """Contacts on the knife: (knife part, other geom name, normal force [N], world position);
         ``hand`` True/False keeps only those with / without a hand geom (None: all)."""
-        found = self._contacts_with(self._knife_geom_mask)
-        if hand is not None and found.size:
-            with_hand = self._hand_geom_mask[self.data.contact.geom[found]].any(axis=1)
-            found = found[with_hand if hand else ~with_hand]
-        return [self._contact(i) for i in found]
+        if self.data.ncon == 0:
+            return []
+        pairs = self.data.contact.geom
+        on = self._knife_geom_mask[pairs].any(axis=1)
+        if hand is not None:
+            with_hand = self._hand_geom_mask[pairs].any(axis=1)
+            on &= with_hand if hand else ~with_hand
+        return [self._contact(i) for i in np.flatnonzero(on)]
 
     def _contacts_with(self, geom_mask: np.ndarray) -> np.ndarray:
         """Indices of the active contacts that involve a geom where ``geom_mask`` is true."""
@@ -321,6 +346,18 @@ class Simulation:
         :meth:`board_force` sums when only the knife touches the board (the stroke fails
         at the next control update when anything else does)."""
         return float(self.data.sensordata[self._board_touch])
+
+    def board_touches(self) -> tuple[set[str], bool]:
+        """The knife parts the board touches, and whether the hand touches it: what
+        :meth:`board_force` and :meth:`hand_touches_board` say, from one pass over the
+        contacts and no forces (the stroke checks both after every control update)."""
+        found = self._contacts_with(self._board_mask)
+        if found.size == 0:
+            return set(), False
+        pairs = self.data.contact.geom[found]
+        hand = bool(self._hand_geom_mask[pairs].any())
+        on_knife = pairs[self._knife_geom_mask[pairs].any(axis=1)].tolist()
+        return {self._part_of[g1] if g1 in self._part_of else self._part_of[g2] for g1, g2 in on_knife}, hand
 
     def hand_touches_board(self) -> bool:
         found = self._contacts_with(self._board_mask)

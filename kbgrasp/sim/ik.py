@@ -65,6 +65,9 @@ class PalmIK:
         self._task = mink.FrameTask(PALM_SITE, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-4)
         self._posture = mink.PostureTask(self.model, cost=1e-3)
         self._limits = [mink.ConfigurationLimit(self.model, min_distance_from_limits=LIMIT_MARGIN)]
+        self._jac = np.zeros((6, self.model.nv))  # nudge's palm Jacobian, rows: position, rotation
+        self._twist = np.zeros(6)
+        self._damping = 1e-6 * np.eye(6)
 
     def solve(self, pos: np.ndarray, quat: np.ndarray, seed: np.ndarray) -> IKResult:
         """Arm joints putting the palm site at ``pos`` [m] with orientation ``quat`` (w, x, y, z).
@@ -135,11 +138,12 @@ class PalmIK:
         data.qpos[self._arm] = q_arm
         mujoco.mj_kinematics(self.model, data)
         mujoco.mj_comPos(self.model, data)
-        jacp, jacr = np.zeros((3, self.model.nv)), np.zeros((3, self.model.nv))
-        mujoco.mj_jacSite(self.model, data, jacp, jacr, self._palm_site)
-        jac = np.vstack([jacp, jacr])[:, self._dof]  # world-aligned
-        twist = np.concatenate([np.asarray(dpos, float), np.zeros(3)])
-        dq = jac.T @ np.linalg.solve(jac @ jac.T + 1e-6 * np.eye(6), twist)
+        full = self._jac
+        mujoco.mj_jacSite(self.model, data, full[:3], full[3:], self._palm_site)
+        jac = full[:, self._dof]  # world-aligned
+        twist = self._twist
+        twist[:3] = dpos
+        dq = jac.T @ np.linalg.solve(jac @ jac.T + self._damping, twist)
         return q_arm + dq
 
     def palm_pose(self, q_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

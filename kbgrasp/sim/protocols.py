@@ -104,13 +104,13 @@ def delivery(sim: Simulation) -> None:
     """
     require_hand_on(sim, "blade")
     monitor = SlipMonitor(sim)
-    edge_z0 = sim.knife_pose()[0][2]
+    edge_z0 = sim.knife_height()
     out_height = sim.scene.pose.slot_depth + OUT_OF_FOAM_MARGIN
     touched: set[str] = set()
 
     def watch(t: float) -> None:
         monitor(t)
-        if sim.knife_pose()[0][2] - edge_z0 > out_height:
+        if sim.knife_height() - edge_z0 > out_height:
             touched.update(_foreign_contacts(sim))
 
     lift_out(sim, every_chunk=watch)
@@ -259,8 +259,8 @@ def _stroke(sim: Simulation, monitor: SlipMonitor, max_descent: float = BOARD_DR
 
 
 def _check_board(sim: Simulation) -> None:
-    _, touching = sim.board_force()
+    touching, hand = sim.board_touches()
     if touching - {"blade"}:
         raise StageFailure(sim.stage, f"the board touched the {', '.join(sorted(touching - {'blade'}))}")
-    if sim.hand_touches_board():
+    if hand:
         raise StageFailure(sim.stage, "the hand hit the board")
