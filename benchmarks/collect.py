@@ -310,6 +310,14 @@ def main() -> int:
         s = r["summary"]
         print(r["stdout"].rstrip())
         print()
+        # The yardstick again right after the run: on a machine whose speed drifts, one
+        # reading at the start can sit far from the speed the run had; part 1's costs use
+        # the mean of the two (as the demo's summary does), and both readings are printed.
+        after = bare_arm_steps_per_second()
+        start_bare, bare = bare, (bare + after) / 2
+        report["bare_arm_steps_per_s_after_collection"] = after
+        print(f"bare arm {start_bare:,.0f} steps/s before the collection, {after:,.0f} after: part 1 costs at "
+              f"their mean, {bare:,.0f}")
         print(f"full collection ({r['command']}):")
         print(f"  slots {s['slots']['requested']}, candidates {s['slots']['candidates']}, "
               f"exhausted {s['slots']['exhausted']}")
@@ -341,6 +349,7 @@ def main() -> int:
             print(f"  {task}: {n} attempts, {t['wall_s'] / n * bare:,.0f} bare-arm steps ({t['wall_s'] / n:.3f} s) "
                   f"and {t['sim_s'] / n:.2f} s sim per attempt; mj_step {100 * t['mj_step_s'] / t['wall_s']:.1f} %, "
                   f"Python + IK {(t['wall_s'] - t['mj_step_s']) / n * bare:,.0f} bare-arm steps per attempt")
+        bare = start_bare
     yaws = [float(y) for y in args.profile_yaws.split(",")]
     print(f"\nin-process breakdown (6 knives x yaws {args.profile_yaws} x 2 tasks, one core):", flush=True)
     p = profile_parts(args.seed, yaws)

@@ -14,6 +14,10 @@ measured in this run), so the figures compare across machines:
   solver settings (``DEFAULT_PHYSICS``, NoSlip per stage and grip) and under the reference
   (NoSlip 3 in every stage, the settings before issue 10).
 
+A last row is the bound no held state can pass: the delivery hold's state with contacts
+switched off (``mjDSBL_CONTACT``), i.e. the cost of the scene's 21 degrees of freedom (arm,
+hand, knife) against the bare arm's 7 before any contact work.
+
 Targets (issue 10): the tool-use hold >= 0.20x the bare arm, the delivery hold >= 0.5x.
 Those ratios are per physics step. The scene steps 4 ms (the bare arm's file, the
 yardstick, keeps its 2 ms), so a scene step covers twice the simulated time: the column
@@ -96,6 +100,14 @@ def main() -> None:
             target = f"  target >= {TARGETS[task]:.2f}" if name == "defaults" else ""
             print(f"{label:<58} {rate:>10.0f} {rate / base:>7.2f} {per_sim_second(rate, model) / base:>9.2f} "
                   f"{ncon:>9} {model.opt.noslip_iterations:>7}{target}")
+    # The bound no held state can pass: the delivery hold's state with contacts switched off
+    # (the knife falls freely, nothing collides): what 21 degrees of freedom (arm, hand,
+    # knife) cost against the bare arm's 7 without any contact work.
+    model, held, _ = held_state(DEFAULT_PHYSICS, Task.DELIVERY)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    rate = steps_per_second(model, held)
+    print(f"{'bound: the delivery hold with contacts switched off':<58} {rate:>10.0f} {rate / base:>7.2f} "
+          f"{per_sim_second(rate, model) / base:>9.2f} {0:>9} {model.opt.noslip_iterations:>7}")
     after = bare_arm_steps_per_second()
     print(describe(after) + " (again, after: the spread is the run's noise)")
 
