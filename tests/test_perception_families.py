@@ -83,3 +83,18 @@ def test_the_board_beside_a_narrow_knife_is_not_the_knife():
     seen = estimate(frames)
     assert isinstance(seen, Perceived), seen
     assert seen.diagnostics["wide_tops_removed"] == 1
+
+
+def test_the_boards_opening_by_distance_transforms_is_scipys():
+    """estimate._disk_opening (two distance transforms) gives scipy's opening with the disk, cell for cell."""
+    import scipy.ndimage
+
+    from kbgrasp.perception.estimate import _disk, _disk_opening
+
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        mask = scipy.ndimage.binary_closing(rng.random((int(rng.integers(20, 90)), int(rng.integers(20, 90))))
+                                            < rng.uniform(0.6, 0.97))
+        mask[5:30, 5:25] |= rng.random() < 0.5  # a board-sized top now and then
+        np.testing.assert_array_equal(_disk_opening(mask, 6.25),
+                                      scipy.ndimage.binary_opening(mask, structure=_disk(6.25)))

@@ -234,6 +234,21 @@ def _pct(x: np.ndarray, q: float) -> float:
     return b - (b - a) * (1.0 - t) if t >= 0.5 else a + (b - a) * t
 
 
+def _disk_opening(mask: np.ndarray, radius_cells: float) -> np.ndarray:
+    """``scipy.ndimage.binary_opening(mask, structure=_disk(radius_cells))``, the same cells, by
+    distance transforms (the opening's two passes with a 13 x 13 disk cost ~2 ms): a cell
+    survives the erosion when no cell outside the mask lies within the disk (outside the map
+    counts as outside), and the dilation holds every cell within the disk of one that survived."""
+    pad = int(np.ceil(radius_cells)) + 1
+    r2 = radius_cells * radius_cells
+    inside = np.pad(mask, pad)
+    eroded = scipy.ndimage.distance_transform_edt(inside) ** 2 > r2
+    if not eroded.any():
+        return np.zeros_like(mask)
+    opened = scipy.ndimage.distance_transform_edt(~eroded) ** 2 <= r2
+    return opened[pad:-pad, pad:-pad]
+
+
 def _disk(radius_cells: float) -> np.ndarray:
     r = int(np.floor(radius_cells))
     u, v = np.mgrid[-r:r + 1, -r:r + 1]
@@ -265,11 +280,7 @@ def wide_tops(pts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
         other_have = pad_have[1 + du:1 + du + shape[0], 1 + dv:1 + dv + shape[1]]
         level &= ~other_have | (np.abs(other - top) < LEVEL_STEP)
     level = scipy.ndimage.binary_closing(level)  # single cells lost to the noise
-    disk = _disk(0.5 * WIDE_TOP / BOARD_CELL)
-    wide = scipy.ndimage.binary_erosion(level, structure=disk)  # the opening's erosion ...
-    if not wide.any():  # (no board: nothing to dilate)
-        return []
-    wide = scipy.ndimage.binary_dilation(wide, structure=disk)  # ... and its dilation
+    wide = _disk_opening(level, 0.5 * WIDE_TOP / BOARD_CELL)
     labels, n = scipy.ndimage.label(wide)
     out = []
     for label in range(1, n + 1):
