@@ -194,3 +194,20 @@ def test_a_rebound_rig_draws_what_a_fresh_one_draws(paper_scene):
         np.testing.assert_array_equal(fresh.true_depth(data, CAMERAS[1]), seen)
     finally:
         fresh.close()
+
+
+def test_two_faces_only_when_cameras_on_both_sides_saw_them(monkeypatch):
+    """A rounded handle seen by cameras on one side only: its points straddle the axis through
+    the top (the near side and a far shoulder), which is not two side faces."""
+    from kbgrasp.perception import estimate as est
+
+    monkeypatch.setattr(est, "_dropped_width", lambda *args, **kwargs: 0.0)
+    rng = np.random.default_rng(0)
+    side = np.concatenate([rng.normal(-0.008, 0.0005, 200), rng.normal(0.003, 0.0005, 60)])
+    top = rng.uniform(-0.006, 0.004, 200)
+    diag: dict = {}
+    est._thickness(side, top, [], np.zeros(3), diag, plane=None, two_sides=True)
+    assert diag["thickness_from"] == "two faces"
+    diag = {}
+    est._thickness(side, top, [], np.zeros(3), diag, plane=None, two_sides=False)
+    assert diag["thickness_from"] != "two faces"

@@ -49,6 +49,7 @@ from kbgrasp.sim.scene import Placement, slot_depth
 SMOOTH_RADIUS = 2  # [px] the spatial filter's neighbourhood: 5 x 5
 SMOOTH_JUMP = 0.008  # [m] neighbours farther in depth than this are another surface
 TABLE_MARGIN = 0.003  # [m] above 3 sigma, so the table's rounding to 1 mm stays below
+MAY_SLACK = 0.0005  # [m] the raw pre-selection's bound lowered by this (float32 rounding)
 MAX_OBJECT_Z = 0.40  # [m] nothing on the table stands higher; above it is the robot
 CLUSTER_CELL = 0.005  # [m] voxel of the clustering (neighbouring voxels link: points up to 10 mm apart)
 MAX_TOP_WIDTH = 0.06  # [m] a knife's top band is no wider (T <= 5 cm); the field world's board is 8 cm
@@ -202,8 +203,15 @@ def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarra
         cam_pos = frame.mount.world_from_camera[:3, 3]
         u0, v0 = frame.origin
         h, w = frame.depth.shape
-        raw = np.float32(cam_pos[2]) + frame.depth * ray_heights(frame.mount)[v0:v0 + h, u0:u0 + w]
-        may = (raw > TABLE_MARGIN) & (raw < MAX_OBJECT_Z + 0.05) & frame.valid
+        rz = ray_heights(frame.mount)[v0:v0 + h, u0:u0 + w]
+        raw = np.float32(cam_pos[2]) + frame.depth * rz
+        # The filter moves a pixel's depth by less than SMOOTH_JUMP (it averages neighbours
+        # within it), so a pixel kept below (height > 3 sigma + margin after the filter) has a
+        # raw height above 3 sigma(z - jump) + margin - jump |ray z|: the table's noisy pixels,
+        # most of those above the margin, are never filtered (the kept ones are the same).
+        lowest = 3.0 * frame.mount.sensor.depth_rms(np.maximum(frame.depth - np.float32(SMOOTH_JUMP), np.float32(0.0))) \
+            + np.float32(TABLE_MARGIN - MAY_SLACK) + np.float32(SMOOTH_JUMP) * rz
+        may = (raw > lowest) & (raw < MAX_OBJECT_Z + 0.05) & frame.valid
         v, u = np.divmod(np.flatnonzero(may), w)
         z = _smooth_at(frame.depth, v, u).astype(np.float64)
         ray = np.take(flat_rays(frame.mount), (v + v0) * frame.mount.sensor.width + (u + u0), axis=0).astype(np.float64)
