@@ -199,8 +199,9 @@ def test_a_rebound_rig_draws_what_a_fresh_one_draws(paper_scene):
 def test_two_faces_only_when_cameras_on_both_sides_saw_them(monkeypatch):
     """A rounded handle seen by cameras on one side only: its points straddle the axis through
     the top (the near side and a far shoulder), which is not two side faces."""
-    from kbgrasp.perception import estimate as est
+    import importlib
 
+    est = importlib.import_module("kbgrasp.perception.estimate")  # the module (the package exports the function)
     monkeypatch.setattr(est, "_dropped_width", lambda *args, **kwargs: 0.0)
     rng = np.random.default_rng(0)
     side = np.concatenate([rng.normal(-0.008, 0.0005, 200), rng.normal(0.003, 0.0005, 60)])
