@@ -198,8 +198,7 @@ def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarra
         if frame.depth.size == 0:
             continue
         # Heights first, on the whole window (cheap); the filter and the points only where
-        # something may stand: the raw height within 3 sigma of the threshold (the filter
-        # moves a pixel by far less; the table's pixels, most of a window, are left out).
+        # something may stand (most of a window is table).
         cam_pos = frame.mount.world_from_camera[:3, 3]
         u0, v0 = frame.origin
         h, w = frame.depth.shape
@@ -209,10 +208,13 @@ def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarra
         # within it), so a pixel kept below (height > 3 sigma + margin after the filter) has a
         # raw height above 3 sigma(z - jump) + margin - jump |ray z|: the table's noisy pixels,
         # most of those above the margin, are never filtered (the kept ones are the same).
-        lowest = 3.0 * frame.mount.sensor.depth_rms(np.maximum(frame.depth - np.float32(SMOOTH_JUMP), np.float32(0.0))) \
-            + np.float32(TABLE_MARGIN - MAY_SLACK) + np.float32(SMOOTH_JUMP) * rz
-        may = (raw > lowest) & (raw < MAX_OBJECT_Z + 0.05) & frame.valid
-        v, u = np.divmod(np.flatnonzero(may), w)
+        # The bound without its 3 sigma first (cheap, on the whole window), then with it.
+        floor = np.float32(TABLE_MARGIN - MAY_SLACK) + np.float32(SMOOTH_JUMP) * rz
+        cand = np.flatnonzero((raw > floor) & (raw < MAX_OBJECT_Z + 0.05) & frame.valid)
+        depth = frame.depth.ravel()[cand]
+        lowest = 3.0 * frame.mount.sensor.depth_rms(np.maximum(depth - np.float32(SMOOTH_JUMP), np.float32(0.0))) \
+            + floor.ravel()[cand]
+        v, u = np.divmod(cand[raw.ravel()[cand] > lowest], w)
         z = _smooth_at(frame.depth, v, u).astype(np.float64)
         ray = np.take(flat_rays(frame.mount), (v + v0) * frame.mount.sensor.width + (u + u0), axis=0).astype(np.float64)
         height = cam_pos[2] + z * ray[:, 2]
