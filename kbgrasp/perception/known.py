@@ -53,13 +53,20 @@ def robot_cells() -> tuple[np.ndarray, np.ndarray]:
 
 
 def off_robot(points: np.ndarray) -> np.ndarray:
-    """(N,) True where a world point is outside every robot box (a grid lookup)."""
+    """(N,) True where a world point is outside every robot box (a grid lookup, only for the
+    points inside the grid's extent: most points, on the table, are nowhere near the robot)."""
     origin, grid = robot_cells()
-    idx = np.floor((np.asarray(points, dtype=np.float64) - origin) / ROBOT_CELL).astype(np.int64)
-    inside = np.all((idx >= 0) & (idx < grid.shape), axis=1)
-    out = np.ones(len(idx), dtype=bool)
-    hit = idx[inside]
-    out[np.flatnonzero(inside)[grid[hit[:, 0], hit[:, 1], hit[:, 2]]]] = False
+    points = np.asarray(points, dtype=np.float64)
+    out = np.ones(len(points), dtype=bool)
+    near = np.ones(len(points), dtype=bool)
+    for axis in range(3):  # column by column (a reduction across (N, 3) rows is slower)
+        cell = np.floor((points[:, axis] - origin[axis]) / ROBOT_CELL)
+        near &= (cell >= 0) & (cell < grid.shape[axis])
+    rows = np.flatnonzero(near)
+    if len(rows) == 0:
+        return out
+    idx = np.floor((points[rows] - origin) / ROBOT_CELL).astype(np.int64)
+    out[rows[grid[idx[:, 0], idx[:, 1], idx[:, 2]]]] = False
     return out
 
 
