@@ -145,7 +145,8 @@ class CameraRig:
                     or not np.array_equal(old.mesh_face[f0:f0 + fn], model.mesh_face[g0:g0 + gn]):
                 mujoco.mjr_uploadMesh(model, self.context, i)
         self.model = model
-        self.scene = _abstract_scene(model)  # a fresh one: a kept one changes the depth by ulps
+        if self.scene.maxgeom < 2 * model.ngeom + 64:  # kept when it has room (a new one costs ~1 ms)
+            self.scene = _abstract_scene(model)
         self._board = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, BOARD_GEOM)
         return True
 
@@ -183,16 +184,22 @@ class CameraRig:
         s = mount.sensor
         # The farthest point of depth max_range in view: the frame's corner ray.
         corner = math.hypot(1.0, 0.5 * s.width / s.focal_px, 0.5 * s.height / s.focal_px)
-        reach = s.max_range * corner + float(np.linalg.norm(mount.pos)) + PLANE_REACH_MARGIN
+        reach = s.max_range * corner + PLANE_REACH_MARGIN
         for i in range(self.scene.ngeom):
             g = self.scene.geoms[i]
             if g.type != mujoco.mjtGeom.mjGEOM_PLANE:
                 continue
-            half = [float(g.size[k]) if g.size[k] > 0 else reach for k in (0, 1)]
-            normal = np.asarray(g.mat).reshape(3, 3)[:, 2]
+            axes = np.asarray(g.mat).reshape(3, 3)
+            normal, pos = axes[:, 2], np.asarray(g.pos, dtype=float)
+            if g.size[0] > 0 and g.size[1] > 0:  # a finite plane: its own extent
+                half = (float(g.size[0]), float(g.size[1]))
+            else:  # an infinite one (MuJoCo re-centres its grid as it likes): centred under the camera
+                offset = np.asarray(mount.pos) - pos
+                pos = pos + offset - (offset @ normal) * normal
+                half = (reach, reach)
             g.type, g.dataid = mujoco.mjtGeom.mjGEOM_BOX, -1
             g.size[:] = (half[0], half[1], PLANE_BOX_HALF)
-            g.pos[:] = np.asarray(g.pos) - PLANE_BOX_HALF * normal
+            g.pos[:] = pos - PLANE_BOX_HALF * normal
 
     def _window(self, mount: CameraMount, u0: int, v0: int, w: int, h: int, scale: int) -> mujoco.MjrRect:
         """Narrow the camera's frustum to pixels [u0, u0 + w*scale) x [v0, v0 + h*scale)."""
