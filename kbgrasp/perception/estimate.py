@@ -231,6 +231,31 @@ def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return pts[keep], sigma[keep], cam[keep]
 
 
+def _colmin(a: np.ndarray) -> np.ndarray:
+    """``a.min(axis=0)`` of an (N, k) array column by column (numpy's reduction across short
+    rows is ~10x slower on these arrays; the same values)."""
+    return np.array([a[:, i].min() for i in range(a.shape[1])])
+
+
+def _colmax(a: np.ndarray) -> np.ndarray:
+    """``a.max(axis=0)``, column by column (see :func:`_colmin`)."""
+    return np.array([a[:, i].max() for i in range(a.shape[1])])
+
+
+def _colmean(a: np.ndarray) -> np.ndarray:
+    """``a.mean(axis=0)``, column by column (see :func:`_colmin`; numpy sums a column pairwise,
+    the rows' reduction in turn: the same to a float's rounding)."""
+    return np.array([a[:, i].mean() for i in range(a.shape[1])])
+
+
+def _all_cols(mask: np.ndarray) -> np.ndarray:
+    """``mask.all(axis=1)`` of an (N, k) boolean array, column by column (see :func:`_colmin`)."""
+    out = mask[:, 0].copy()
+    for i in range(1, mask.shape[1]):
+        out &= mask[:, i]
+    return out
+
+
 def _pct(x: np.ndarray, q: float) -> float:
     """``np.percentile(x, q)`` of a 1-D array (its 'linear' method, the same value) without its
     generic machinery, which cost more than the partition on these few-thousand-point arrays."""
@@ -275,9 +300,9 @@ def wide_tops(pts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
     foam's top is 8 cm wide but split by the blade standing in it into two halves of 4 cm."""
     if len(pts) < MIN_POINTS:
         return []
-    lo = pts[:, :2].min(axis=0)
+    lo = _colmin(pts[:, :2])
     cells = np.floor((pts[:, :2] - lo) / BOARD_CELL).astype(np.int64)
-    shape = tuple(cells.max(axis=0) + 1)
+    shape = tuple(_colmax(cells) + 1)
     flat = np.ravel_multi_index((cells[:, 0], cells[:, 1]), shape)
     count = np.bincount(flat, minlength=shape[0] * shape[1]).reshape(shape)
     total = np.bincount(flat, weights=pts[:, 2], minlength=shape[0] * shape[1]).reshape(shape)
@@ -313,16 +338,16 @@ def without_wide_tops(pts: np.ndarray) -> tuple[np.ndarray, int]:
         local = (pts[:, :2] - rect[:2, 2]) @ rect[:2, :2]
         # The level cells stop a cell or two short of the top's edges (a cell over an edge
         # holds wall points too): the top's extent is that of its points at its level.
-        near = np.all(np.abs(local) <= 0.5 * extents + BOARD_SEARCH, axis=1) & (np.abs(pts[:, 2] - top) < LEVEL_STEP)
+        near = _all_cols(np.abs(local) <= 0.5 * extents + BOARD_SEARCH) & (np.abs(pts[:, 2] - top) < LEVEL_STEP)
         if near.sum() >= MIN_POINTS:
             lo_r, hi_r = np.percentile(local[near], 0.5, axis=0), np.percentile(local[near], 99.5, axis=0)
         else:
             lo_r, hi_r = -0.5 * extents, 0.5 * extents
-        inside = np.all((local >= lo_r - BOARD_GROW) & (local <= hi_r + BOARD_GROW), axis=1) \
+        inside = _all_cols((local >= lo_r - BOARD_GROW) & (local <= hi_r + BOARD_GROW)) \
             & (pts[:, 2] < top + BOARD_GROW)
         # The top's rim, noisier than its middle, farther out: at its own level only (the
         # foam's top is 2 cm lower, the knife 5 cm away across the board's long sides).
-        rim = np.all((local >= lo_r - BOARD_RIM) & (local <= hi_r + BOARD_RIM), axis=1) \
+        rim = _all_cols((local >= lo_r - BOARD_RIM) & (local <= hi_r + BOARD_RIM)) \
             & (np.abs(pts[:, 2] - top) < BOARD_RIM_DEPTH)
         keep &= ~(inside | rim)
     return keep, len(boxes)
@@ -330,8 +355,8 @@ def without_wide_tops(pts: np.ndarray) -> tuple[np.ndarray, int]:
 
 def _clusters(pts: np.ndarray) -> tuple[int, np.ndarray]:
     """Connected clusters: points in 26-neighbouring CLUSTER_CELL voxels are one object."""
-    cells = np.floor((pts - pts.min(axis=0)) / CLUSTER_CELL).astype(np.int64)
-    grid = np.zeros(cells.max(axis=0) + 1, dtype=bool)
+    cells = np.floor((pts - _colmin(pts)) / CLUSTER_CELL).astype(np.int64)
+    grid = np.zeros(_colmax(cells) + 1, dtype=bool)
     grid[cells[:, 0], cells[:, 1], cells[:, 2]] = True
     labels, n = scipy.ndimage.label(grid, structure=np.ones((3, 3, 3), dtype=bool))
     return n, labels[cells[:, 0], cells[:, 1], cells[:, 2]] - 1
@@ -353,9 +378,9 @@ def _foam_top(z: np.ndarray) -> float:
 
 def _foam_footprint(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """The foam top's rectangle: (world-from-rect 3x3 in the plane, extents), or None."""
-    lo = xy.min(axis=0) - 3 * FOAM_CELL
+    lo = _colmin(xy) - 3 * FOAM_CELL
     cells = np.floor((xy - lo) / FOAM_CELL).astype(int)
-    grid = np.zeros(cells.max(axis=0) + 4, dtype=bool)
+    grid = np.zeros(_colmax(cells) + 4, dtype=bool)
     grid[cells[:, 0], cells[:, 1]] = True
     grid = scipy.ndimage.binary_closing(grid, iterations=1)
     opened = scipy.ndimage.binary_opening(grid, iterations=FOAM_OPENING)
@@ -475,7 +500,7 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
         band = pts[member][z > top - 0.005, :2]
         if len(band) < 3 or top < MIN_TOP_Z:
             continue
-        centred = band - band.mean(axis=0)
+        centred = band - _colmean(band)
         minor = np.linalg.svd(centred, full_matrices=False)[2][1]
         across = centred @ minor
         if float(_pct(across, 99) - _pct(across, 1)) > MAX_TOP_WIDTH:
@@ -498,7 +523,7 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
         return PerceptionFailure("no foam block under the object (no level top face found)", diag)
     rect, extents = footprint
     local = (obj[:, :2] - rect[:2, 2]) @ rect[:2, :2]
-    over_foam = np.all(np.abs(local) <= 0.5 * extents + 0.004, axis=1)
+    over_foam = _all_cols(np.abs(local) <= 0.5 * extents + 0.004)
     knife_mask = ~(over_foam & (obj[:, 2] < foam_z + FOAM_MARGIN + 2.0 * obj_sigma))
     knife, knife_cam = obj[knife_mask], obj_cam[knife_mask]
     diag["foam_extents"] = tuple(float(e) for e in extents)
@@ -510,18 +535,18 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     z_top = _mode(knife[:, 2][knife[:, 2] > _pct(knife[:, 2], 80)])
     band = knife[:, 2] > z_top - TOP_BAND
     xy = knife[:, :2]
-    centre0 = xy[band].mean(axis=0)
-    _, _, vt = np.linalg.svd(xy - xy.mean(axis=0), full_matrices=False)
+    centre0 = _colmean(xy[band])
+    _, _, vt = np.linalg.svd(xy - _colmean(xy), full_matrices=False)
     axis = vt[0]
     normal = np.array([-axis[1], axis[0]])
     along = (xy - centre0) @ axis
     across = (xy - centre0) @ normal
     # Refit the line on the top band (the top is symmetric about the blade plane).
     top_xy = xy[band]
-    _, _, vt = np.linalg.svd(top_xy - top_xy.mean(axis=0), full_matrices=False)
+    _, _, vt = np.linalg.svd(top_xy - _colmean(top_xy), full_matrices=False)
     axis = vt[0] if vt[0] @ axis >= 0 else -vt[0]
     normal = np.array([-axis[1], axis[0]])
-    origin = top_xy.mean(axis=0)
+    origin = _colmean(top_xy)
     along = (xy - origin) @ axis
     across = (xy - origin) @ normal
     lo_end, hi_end = float(along.min()), float(along.max())
@@ -552,7 +577,7 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
         sel = blade0 & (knife_cam == k)
         if sel.sum() >= 4 * MIN_FACE_POINTS:
             face_xy = xy[sel]
-            _, sv, vt = np.linalg.svd(face_xy - face_xy.mean(axis=0), full_matrices=False)
+            _, sv, vt = np.linalg.svd(face_xy - _colmean(face_xy), full_matrices=False)
             if sv[0] > 5.0 * sv[1]:  # a long thin line of points, not a face seen end-on
                 directions.append(vt[0] if vt[0] @ axis >= 0 else -vt[0])
                 weights.append(float(sel.sum()))
@@ -631,7 +656,7 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     side_cams = np.unique(knife_cam[handle_zone & ~band])
     two_sides = len({int(cam_side[k]) for k in side_cams}) == 2
     thickness = _thickness(across[handle_zone & ~band], across[handle_zone & band], frames,
-                           knife[handle_zone].mean(axis=0), diag, plane, two_sides)
+                           _colmean(knife[handle_zone]), diag, plane, two_sides)
 
     # W: the knife's top above the foam (+ the slot's depth). The top is the handle's top
     # face (dense, seen from above: z_top) unless the spine stands higher (a cleaver's or a
