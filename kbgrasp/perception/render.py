@@ -324,9 +324,13 @@ def sensor_depth(depth: np.ndarray, mount: CameraMount, rng: np.random.Generator
     """The rendered (exact) depth as the stereo sensor would give it; 0 = no depth.
     ``u0``: the window's first column in the full image (for the left band)."""
     s = mount.sensor
-    z = depth.astype(np.float32)
-    noisy = z + rng.standard_normal(z.shape, dtype=np.float32) * s.depth_rms(z).astype(np.float32)
-    noisy = np.round(noisy / np.float32(s.depth_unit)) * np.float32(s.depth_unit)
+    z = np.asarray(depth, dtype=np.float32)  # read only below
+    noisy = rng.standard_normal(z.shape, dtype=np.float32)
+    noisy *= np.asarray(s.depth_rms(z), dtype=np.float32)
+    noisy += z
+    noisy /= np.float32(s.depth_unit)
+    np.round(noisy, out=noisy)
+    noisy *= np.float32(s.depth_unit)
     valid = (z >= s.min_range) & (z <= s.max_range)
     if u0 < s.left_band_px(s.min_range):  # a window right of the widest band (at the minimum range) has none
         cols = u0 + np.arange(z.shape[1], dtype=np.float32)[None, :]
@@ -334,7 +338,8 @@ def sensor_depth(depth: np.ndarray, mount: CameraMount, rng: np.random.Generator
     edge = _depth_edges(z, s.edge_jump)
     near_edge = _dilate(edge) & ~edge
     valid &= ~edge & ~(near_edge & (rng.random(z.shape, dtype=np.float32) < s.edge_drop_extra))
-    return np.where(valid, noisy, np.float32(0.0)).astype(np.float32)
+    noisy[~valid] = 0.0
+    return noisy
 
 
 def _depth_edges(z: np.ndarray, jump: float) -> np.ndarray:
