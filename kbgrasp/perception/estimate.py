@@ -208,9 +208,14 @@ def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarra
         # within it), so a pixel kept below (height > 3 sigma + margin after the filter) has a
         # raw height above 3 sigma(z - jump) + margin - jump |ray z|: the table's noisy pixels,
         # most of those above the margin, are never filtered (the kept ones are the same).
-        # The bound without its 3 sigma first (cheap, on the whole window), then with it.
+        # The bound with the window's least sigma first (cheap, on the whole window: sigma grows
+        # with depth), then with each pixel's.
         floor = np.float32(TABLE_MARGIN - MAY_SLACK) + np.float32(SMOOTH_JUMP) * rz
-        cand = np.flatnonzero((raw > floor) & (raw < MAX_OBJECT_Z + 0.05) & frame.valid)
+        valid = frame.valid
+        if not valid.any():
+            continue
+        least = 3.0 * frame.mount.sensor.depth_rms(max(float(frame.depth[valid].min()) - SMOOTH_JUMP, 0.0)) - MAY_SLACK
+        cand = np.flatnonzero((raw > floor + np.float32(least)) & (raw < MAX_OBJECT_Z + 0.05) & valid)
         depth = frame.depth.ravel()[cand]
         lowest = 3.0 * frame.mount.sensor.depth_rms(np.maximum(depth - np.float32(SMOOTH_JUMP), np.float32(0.0))) \
             + floor.ravel()[cand]
