@@ -296,8 +296,10 @@ def main(argv=None) -> int:  # noqa: C901 (one script, read top to bottom)
                 else:
                     with KnowledgeBase.open(db, readonly=True) as kb:
                         table = kb.candidates()
-                    v = leave_one_knife_out(table, yaws, args.workers,
+                    before = cache.stats.executed
+                    v = leave_one_knife_out(table, yaws, args.workers, cache=cache, executor=executor,
                                             on_trial=lambda n, k, w, t: print(f"  {n}: {k} {w}/{t}", flush=True))
+                    print(f"  validate {db.name}: {cache.stats.executed - before} trials simulated now", flush=True)
                 (args.out / "validate" / f"{_name(db)}.json").write_text(json.dumps(v, indent=1) + "\n")
                 if args.validation_json:
                     break

@@ -203,3 +203,49 @@ def test_the_report_carries_the_benchmark_studies_without_replacing_its_own(tmp_
     carried = measured_elsewhere(own, path)
     assert carried == ["the code-budget sweep"]
     assert own["learning"] == {"paper": {"mine": 1}} and "delta_validation_by_kb" not in own
+
+
+@pytest.mark.parametrize("max_attempts", [1, 3])
+def test_a_learning_replay_through_the_cache_is_the_replay_itself(fake_sim, monkeypatch, max_attempts):
+    """CachedReplayExecutor: the same trials, tried codes and learned codebook as replay run
+    directly; no code executed twice for a query; a rerun on the same cache simulates nothing."""
+    import warnings
+
+    from kbgrasp.evaluation.trialcache import CachedReplayExecutor
+    from kbgrasp.planner import replay as rp
+    from kbgrasp.planner.ours import CodebookPlanner
+    from kbgrasp.som import LayeredNetwork
+    from kbgrasp import psi
+
+    def direct(query, grasp, code, physics=None, record=False):
+        ok = fake_success(query, grasp)
+        g = np.asarray(grasp, dtype=float)
+        result = SimpleNamespace(success=ok, stage="done" if ok else "lift", reason="" if ok else "dropped",
+                                 measured_grasp=g + 1e-3)
+        return rp.ReplayTrial(query, code, g, result, None)
+
+    monkeypatch.setattr(rp, "execute_grasp", direct)
+    X = knife_like(seed=0)
+    queries = [Query(PRESETS[k], y, t) for k in ("train-2", "novel-1") for y in (10.0, 95.0, 200.0) for t in Task]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cb = LayeredNetwork(psi.LAYOUT).fit(X).codebook_
+        runs = []
+        for executor in (None, CachedReplayExecutor(TrialCache(fingerprint="x"))):
+            planner = CodebookPlanner.prefit(learning._copy(cb), learn=True)
+            trials = list(rp.replay(planner, queries, executor, max_attempts=max_attempts))
+            runs.append(([(t.code, bool(t.result.success), t.tried) for t in trials], planner.codebook_.to_bytes()))
+    assert runs[0] == runs[1]
+    assert any(s for _, s, _ in runs[0][0]) and not all(s for _, s, _ in runs[0][0])
+    keys = [trial_key(q, g, None) for q, g in fake_sim]
+    assert len(keys) == len(set(keys))  # one trial per (query, grasp)
+    for q in queries:
+        mine = [g.tobytes() for qq, g in fake_sim if qq is q]
+        assert len(mine) == len(set(mine)) <= max_attempts
+    cache = TrialCache(fingerprint="y")
+    planner = CodebookPlanner.prefit(learning._copy(cb), learn=True)
+    list(rp.replay(planner, queries, CachedReplayExecutor(cache), max_attempts=max_attempts))
+    n = len(fake_sim)
+    planner = CodebookPlanner.prefit(learning._copy(cb), learn=True)
+    list(rp.replay(planner, queries, CachedReplayExecutor(cache), max_attempts=max_attempts))
+    assert len(fake_sim) == n and planner.codebook_.to_bytes() == runs[0][1]

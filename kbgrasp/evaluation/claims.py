@@ -422,13 +422,16 @@ DELTA_CANDIDATES = {"ours (D 3/2, O 0.5/0.25)": NetworkParameters(),
 
 def leave_one_knife_out(table, yaws: Sequence[float], workers: int = 1, learn: bool = True,
                         candidates: dict[str, NetworkParameters] | None = None,
-                        on_trial=None) -> dict[str, Any]:
+                        on_trial=None, cache: Any = None, executor: Any = None) -> dict[str, Any]:
     """Each delta reading built on five training knives and replayed on the sixth (with updates
     as in Section V-B unless ``learn`` is False), for every training knife: the choice of
     delta is made on training data only; Table IV stays a test set.
 
     ``table`` is a :class:`~kbgrasp.knowledge.store.CandidateTable` of the six training knives.
     Returns per reading the successes and trials per held-out knife and in total.
+    With ``cache`` (a :class:`~kbgrasp.evaluation.trialcache.TrialCache`) every execution goes
+    through it (on ``executor``, else ``workers`` spawned here): where the two readings pick the
+    same grasp for a query the trial runs once, and a stopped run resumes.
     """
     from kbgrasp.knife.dims import PRESETS, TRAINING_KNIVES
     from kbgrasp.planner.ours import CodebookPlanner
@@ -437,7 +440,14 @@ def leave_one_knife_out(table, yaws: Sequence[float], workers: int = 1, learn: b
     from kbgrasp.workers import spawn_executor
 
     candidates = candidates or DELTA_CANDIDATES
-    executor = spawn_executor(workers) if workers > 1 else None
+    own = executor is None and workers > 1
+    executor = spawn_executor(workers) if own else executor
+    if cache is not None:
+        from kbgrasp.evaluation.trialcache import CachedReplayExecutor
+
+        run_on = CachedReplayExecutor(cache, executor)
+    else:
+        run_on = executor
     out: dict[str, Any] = {}
     try:
         for name, params in candidates.items():
@@ -452,7 +462,7 @@ def leave_one_knife_out(table, yaws: Sequence[float], workers: int = 1, learn: b
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", GrowthCapWarning)
                     planner = CodebookPlanner.prefit(cb, learn=learn)
-                    trials = list(replay(planner, queries, executor))
+                    trials = list(replay(planner, queries, run_on))
                 wins = sum(bool(t.result.success) for t in trials)
                 folds[held] = {"successes": wins, "trials": len(trials)}
                 if on_trial:
@@ -460,6 +470,6 @@ def leave_one_knife_out(table, yaws: Sequence[float], workers: int = 1, learn: b
             total = sum(f["successes"] for f in folds.values()), sum(f["trials"] for f in folds.values())
             out[name] = {"folds": folds, "successes": total[0], "trials": total[1]}
     finally:
-        if executor is not None:
+        if own and executor is not None:
             executor.shutdown(cancel_futures=True)
     return out

@@ -18,7 +18,9 @@ Table IV knives: in the paper's world, knives of random dims inside the box of t
 knives, each at a random yaw (:func:`paper_sets`); in the field world, the Table III knives
 at the field world's training placements of seeds that are not the knowledge base's
 (:func:`field_sets`). The held-out trials go through a :class:`~kbgrasp.evaluation.trialcache.TrialCache`:
-a held-out query whose chosen grasp did not change since the last point is not simulated again.
+a held-out query whose chosen grasp did not change since the last point is not simulated again;
+the stream's executions go through the same cache (:class:`~kbgrasp.evaluation.trialcache.CachedReplayExecutor`),
+so a stopped study resumes without simulating them again.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from kbgrasp.evaluation.experiments import wilson_interval
-from kbgrasp.evaluation.trialcache import TrialCache
+from kbgrasp.evaluation.trialcache import CachedReplayExecutor, TrialCache
 from kbgrasp.planner import baselines
 from kbgrasp.planner.interface import Choice, Outcome, Planner, Request
 from kbgrasp.planner.ours import CodebookPlanner
@@ -210,7 +212,8 @@ def run_learning(codebook: Codebook, table: Any, stream: Sequence[Query], held: 
                 else AppendingNearestPlanner().fit(table)
             curve, stream_rows = [], []
             for a, b in zip([0, *marks[:-1]], marks):
-                for t in replay(planner, list(stream[a:b]), executor, max_attempts=max_attempts):
+                for t in replay(planner, list(stream[a:b]), CachedReplayExecutor(cache, executor),
+                                max_attempts=max_attempts):
                     stream_rows.append({"success": bool(t.result.success), "executions": max(1, len(t.tried)),
                                         "first_try": bool(t.result.success) and len(t.tried) <= 1})
                 size = planner.codebook_.n_codes

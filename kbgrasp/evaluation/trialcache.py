@@ -20,6 +20,7 @@ import hashlib
 import json
 import time
 from collections.abc import Sequence
+from collections.abc import Callable, Iterable
 from concurrent.futures import Executor
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -162,6 +163,78 @@ class TrialCache:
             self._store(key, CachedTrial.of(trial))
             self.stats.executed += 1
         return [self.trials[k] for k in keys]
+
+
+class CachedReplayExecutor(Executor):
+    """What :func:`kbgrasp.planner.replay.replay` maps its jobs over, answered from ``cache``.
+
+    A replay that learns (the learning study's stream, the leave-one-knife-out validation)
+    goes through the same :class:`TrialCache` as the frozen measurements, so a stopped study
+    resumes without simulating again and an identical (query, grasp, physics) anywhere in
+    the run is simulated once. Plain jobs are ``execute_grasp``'s arguments; an exploration
+    job (``("explore", query, grasps, codes, physics, record)``) is resolved as
+    :func:`kbgrasp.planner.replay.explore` would: every query's first choice is run (or
+    looked up), then the next choice of each query that failed, and so on, so a query never
+    executes one code twice and stops at its first success. Jobs that record or place the
+    hand from a perceived pose are run by ``inner`` as they were (their outcome is not a
+    function of the key alone).
+    """
+
+    def __init__(self, cache: TrialCache, inner: Executor | None = None) -> None:
+        self.cache, self.inner = cache, inner
+
+    def submit(self, fn: Callable, /, *args: Any, **kwargs: Any) -> Any:  # pragma: no cover - map only
+        raise NotImplementedError("CachedReplayExecutor answers replay's map only")
+
+    def map(self, fn: Callable, *iterables: Iterable, timeout: float | None = None, chunksize: int = 1) -> list:
+        (jobs,) = iterables
+        jobs = list(jobs)
+        if any(self._special(j) for j in jobs):
+            return list(map(fn, jobs) if self.inner is None else self.inner.map(fn, jobs))
+        plans = [(j[1], list(j[2]), list(j[3]), j[4]) if j[0] == "explore" else (j[0], [j[1]], [j[2]], j[3])
+                 for j in jobs]
+        for _, _, codes, _ in plans:
+            if len(set(codes)) != len(codes):
+                raise ValueError(f"exploration would execute a code twice: {codes}")
+        done: dict[int, Any] = {}
+        attempt = 0
+        while len(done) < len(plans):
+            live = [i for i in range(len(plans)) if i not in done]
+            by_physics: dict[Any, list[int]] = {}
+            for i in live:
+                by_physics.setdefault(plans[i][3], []).append(i)
+            for physics, idx in by_physics.items():
+                outs = self.cache.run([(plans[i][0], plans[i][1][attempt]) for i in idx], physics, self.inner)
+                for i, o in zip(idx, outs):
+                    q, grasps, codes, _ = plans[i]
+                    if o.success or attempt + 1 == len(grasps):
+                        done[i] = _replay_trial(q, grasps[attempt], codes[attempt], physics, o,
+                                                tuple(codes[:attempt + 1]) if jobs[i][0] == "explore" else ())
+            attempt += 1
+        return [done[i] for i in range(len(plans))]
+
+    @staticmethod
+    def _special(job: tuple) -> bool:
+        """A job that records, or places the hand from a perceived pose."""
+        if job and job[0] == "explore":
+            return bool(job[5]) or len(job) > 6
+        return bool(job[4]) or len(job) > 5
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        return None
+
+
+def _replay_trial(query: Any, grasp: np.ndarray, code: Any, physics: Any, o: CachedTrial, tried: tuple) -> Any:
+    """The :class:`~kbgrasp.planner.replay.ReplayTrial` a cached outcome stands for (no log)."""
+    from kbgrasp.knowledge.collection import candidate_psi
+    from kbgrasp.planner.replay import ReplayTrial
+    from kbgrasp.sim.execution import TrialResult
+
+    g = None if o.measured_grasp is None else np.array(o.measured_grasp, dtype=float)
+    result = TrialResult(o.success, "done" if o.success else str(o.stage), "" if o.success else str(o.reason), {}, {},
+                         0.0, o.wall_time, o.step_time, g)
+    psi = candidate_psi(query.slot, g) if o.success and g is not None else None
+    return ReplayTrial(query, code, np.asarray(grasp, dtype=float), result, psi, None, physics, tried=tried)
 
 
 @dataclass
