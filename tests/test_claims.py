@@ -37,6 +37,13 @@ def test_verdicts_follow_the_numbers():
     assert _verdict(claims_table(_result(gk=(4, 6, 5))), "converges faster") == CANNOT_TELL
     assert _verdict(rows, "q and -q") == HOLDS
     assert _verdict(claims_table(_result(pairs=3)), "q and -q") == DOES_NOT
+    # with the flip test, the verdict is the flip test's (sign-sibling pairs are shown, not judged)
+    flip = _result(pairs=2)
+    flip["sign"]["kb"]["ours"].update(flip_invariant=True, flips_same=2, flips=2)
+    flip["sign"]["kb"]["plain layer 4"].update(flip_invariant=False, flips_same=0, flips=2)
+    assert _verdict(claims_table(flip), "q and -q") == HOLDS
+    flip["sign"]["kb"]["ours"].update(flip_invariant=False, flips_same=1)
+    assert _verdict(claims_table(flip), "q and -q") == DOES_NOT
     assert _verdict(rows, "density-based") == DOES_NOT  # 11 neurons against 11
     assert _verdict(rows, "adjusts its size") == HOLDS
     assert _verdict(rows, "Fig. 4") == DOES_NOT  # Kaufman captured all 11 too

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from kbgrasp import psi
-from kbgrasp.planner.codes import code_table, codes_csv, sign_siblings
+from kbgrasp.planner.codes import close_siblings, code_table, codes_csv, same_up_to_sign, sign_siblings
 from kbgrasp.som import GrowingSOM, LayeredNetwork, init_gaussian_kernel
 from kbgrasp.som.distance import dist_to, sq_dist, winners
 from kbgrasp.som.study.datasets import knife_like
@@ -94,3 +94,24 @@ def test_code_table_lists_every_code_with_its_members():
     assert len(text) == cb.n_codes + 1 and text[0].startswith("code,task,dims_neuron")
     yaws = t["pose_yaw_deg"]
     assert np.all((yaws >= 0) & (yaws < 360))
+
+
+def test_the_flip_test_tells_ours_from_the_plain_layer_4():
+    """What the claims table judges layer 4's sign by (kbgrasp.evaluation.claims.sign_study):
+    the build on rows with a seeded half of their hand quaternions negated is the same
+    codebook up to the codes' signs for ours, and not for the plain layer 4."""
+    from kbgrasp.evaluation.claims import flipped
+
+    X = _near_w0(1)
+    Y = flipped(X, 1)
+    assert np.array_equal(np.abs(Y), np.abs(X)) and not np.array_equal(Y, X)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fits = {inv: [LayeredNetwork(psi.LAYOUT, grasp_sign_invariant=inv).fit(Z).codebook_ for Z in (X, Y)]
+                for inv in (True, False)}
+    assert same_up_to_sign(*fits[True])
+    assert not same_up_to_sign(*fits[False])
+    for a, _ in fits.values():  # a sign-sibling pair is a close sibling pair across w = 0
+        close = close_siblings(a)
+        assert close["opposite_hemisphere"] == sign_siblings(a)
+        assert close["pairs"] == close["same_hemisphere"] + close["opposite_hemisphere"] <= close["sibling_pairs"]

@@ -34,7 +34,7 @@ import numpy as np
 
 from kbgrasp.planner.build import NetworkParameters, layer_sizes
 from kbgrasp.psi import LAYOUT
-from kbgrasp.planner.codes import sign_siblings
+from kbgrasp.planner.codes import close_siblings, same_up_to_sign, sign_siblings
 from kbgrasp.som import GrowthCapWarning
 from kbgrasp.som.study import convergence
 from kbgrasp.som.study.datasets import knife_like, study_2d
@@ -62,15 +62,65 @@ def _fit(rows: np.ndarray, params: NetworkParameters, **network: Any):
         return net.fit(rows)
 
 
+# The flip test: the rows' hand quaternions negated on a seeded half of the rows, per seed.
+FLIP_SEEDS = (1, 2)
+
+
+def flipped(rows: np.ndarray, seed: int) -> np.ndarray:
+    """``rows`` with the hand quaternion of a seeded random half of them negated (q -> -q)."""
+    out = np.array(rows, dtype=float, copy=True)
+    f = np.random.default_rng([seed, 59]).random(len(out)) < 0.5
+    out[np.ix_(f, np.arange(LAYOUT.hand_quat_columns.start, LAYOUT.hand_quat_columns.stop))] *= -1.0
+    return out
+
+
 def sign_study(rows: np.ndarray) -> dict[str, Any]:
-    """Codes and sign-sibling pairs, plain layer 4 against ours."""
+    """Plain layer 4 against ours: codes, sign-sibling pairs, near-duplicate sibling pairs by
+    hemisphere, and the flip test (the build on the rows with a seeded half of their hand
+    quaternions negated is the same codebook up to the codes' signs, for each of FLIP_SEEDS)."""
     out = {}
     for name, invariant in (("plain layer 4", False), ("ours", True)):
         cb = _fit(rows, NetworkParameters(), grasp_sign_invariant=invariant).codebook_
-        out[name] = {"codes": cb.n_codes, "sign_sibling_pairs": sign_siblings(cb)}
+        same = [same_up_to_sign(cb, _fit(flipped(rows, s), NetworkParameters(),
+                                         grasp_sign_invariant=invariant).codebook_) for s in FLIP_SEEDS]
+        out[name] = {"codes": cb.n_codes, "sign_sibling_pairs": sign_siblings(cb),
+                     "close_sibling_pairs": close_siblings(cb),
+                     "flip_invariant": all(same), "flips_same": sum(same), "flips": len(same)}
     hand = rows[:, LAYOUT.hand_quat_columns]
     out["rows_hand_w_below_0.2"] = int(np.sum(np.abs(hand[:, 0]) < 0.2))
     return out
+
+
+def sign_claim(sign: dict[str, Any], key: str) -> Claim:
+    """The layer-4 sign row. Verdict from the flip test on every set: "holds" when ours gives
+    the same codebook up to sign whichever sign the rows' hand quaternions carry, "does not"
+    otherwise. The sign-sibling and near-duplicate counts are shown beside it (an old result
+    without the flip test falls back to "no sign-sibling pairs")."""
+    shown = [k for k in sign if not k.startswith("synthetic")] or [key]
+
+    def flips(v: dict[str, Any]) -> str:
+        return f", flip test {v['flips_same']}/{v['flips']}" if "flips" in v else ""
+
+    def dup(v: dict[str, Any]) -> str:
+        d = v.get("close_sibling_pairs")
+        return f" of {d['pairs']} sibling pairs within layer 4's delta_max" if d else ""
+
+    parts = "; ".join(
+        f"{k}: plain {sign[k]['plain layer 4']['codes']} codes, {sign[k]['plain layer 4']['sign_sibling_pairs']} "
+        f"sign-sibling pairs{flips(sign[k]['plain layer 4'])} -> ours {sign[k]['ours']['codes']} codes, "
+        f"{sign[k]['ours']['sign_sibling_pairs']} sign-sibling pairs{dup(sign[k]['ours'])}{flips(sign[k]['ours'])}"
+        for k in shown)
+    if all("flip_invariant" in v["ours"] for v in sign.values()):
+        ok = all(v["ours"]["flip_invariant"] for v in sign.values())
+        note = (" (flip test: the build on the rows with a seeded half of their hand quaternions negated, "
+                f"same codes up to sign on {sum(v['ours']['flips_same'] for v in sign.values())}/"
+                f"{sum(v['ours']['flips'] for v in sign.values())} flips over {len(sign)} sets; a sign-sibling pair "
+                "is one of the sibling pairs closer than delta_max whose two hand quaternions lie on opposite "
+                "sides of w = 0: docs/paper-notes.md, \"Sign-sibling pairs\")")
+    else:
+        ok, note = all(v["ours"]["sign_sibling_pairs"] == 0 for v in sign.values()), ""
+    return Claim("ours (IV-A, q ~ -q): layer 4 treats the hand quaternion q and -q alike", parts + note,
+                 HOLDS if ok else DOES_NOT)
 
 
 def readings_36(rows: np.ndarray) -> list[dict[str, Any]]:
@@ -202,13 +252,7 @@ def claims_table(result: dict[str, Any], collected: str | None = None) -> list[C
         f"{default['grasp']} codes on {key} with our reading ({spread}); nearest 36: {near['grasp']} "
         f"({near['start']}, {near['log']}, deltas {near['deltas']})",
         DOES_NOT if default["grasp"] != PAPER_CODES else HOLDS))
-    shown = [k for k in result["sign"] if not k.startswith("synthetic")] or [key]
-    rows.append(Claim(
-        "ours (IV-A, q ~ -q): layer 4 treats the hand quaternion q and -q alike",
-        "codes / sign-sibling pairs, plain -> sign-invariant: " + "; ".join(
-            f"{k} {result['sign'][k]['plain layer 4']['codes']}/{result['sign'][k]['plain layer 4']['sign_sibling_pairs']}"
-            f" -> {result['sign'][k]['ours']['codes']}/{result['sign'][k]['ours']['sign_sibling_pairs']}" for k in shown),
-        HOLDS if all(v["ours"]["sign_sibling_pairs"] == 0 for v in result["sign"].values()) else DOES_NOT))
+    rows.append(sign_claim(result["sign"], key))
     for name, c in result["convergence"].items():
         measured, verdict = _conv_verdict(c["summary"])
         rows.append(Claim(f"abstract: the Gaussian-kernel initialization converges faster ({name}, "

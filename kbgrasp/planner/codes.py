@@ -1,4 +1,4 @@
-"""The stored codebook's codes as a table (``kbgrasp export --codes``), and sign-sibling counts.
+"""The stored codebook's codes as a table (``kbgrasp export --codes``), and sibling counts.
 
 One row per code: its index, task, the dims neuron [cm], the orientation neuron (the pose:
 quaternion w, x, y, z and the yaw it stands for), omega^G (the 16 grasp numbers of
@@ -111,3 +111,40 @@ def sign_siblings(codebook: Codebook, delta_max: float | None = None) -> int:
                         if W[i, h] @ W[j, h] < 0 and sq_dist_to(W[i:i + 1], W[j], slice(h.start, h.stop))[0] < limit ** 2:
                             n += 1
     return n
+
+
+def close_siblings(codebook: Codebook, within: float | None = None) -> dict[str, int]:
+    """Layer-4 sibling pairs whose omega^G lie within ``within`` (layer 4's delta_max by
+    default, as :func:`sign_siblings`) of each other, the hand quaternion compared sign-invariantly: ``{"pairs", "same_hemisphere", "opposite_hemisphere",
+    "sibling_pairs"}``. Near-duplicate neurons are what eq 4's neighbourhood makes of neurons
+    that start close (Table II removes a neuron only when it fails a condition, never for
+    being redundant); those of them whose hand quaternions sit near w = 0 can lie on opposite
+    hemispheres (the w >= 0 rule decides each by the sign of a w of ~1e-4) and are then
+    counted by :func:`sign_siblings` too (docs/paper-notes.md, "Sign-sibling pairs")."""
+    h = LAYOUT.hand_quat
+    within = codebook.tree.layers[2].delta_max if within is None else within
+    out = {"pairs": 0, "same_hemisphere": 0, "opposite_hemisphere": 0, "sibling_pairs": 0}
+    for t in codebook.roots:
+        for d in t.children:
+            for o in d.children:
+                W = np.stack([g.weight for g in o.children])
+                for i in range(len(W)):
+                    for j in range(i + 1, len(W)):
+                        out["sibling_pairs"] += 1
+                        if sq_dist_to(W[i:i + 1], W[j], slice(h.start, h.stop))[0] < within ** 2:
+                            out["pairs"] += 1
+                            out["opposite_hemisphere" if W[i, h] @ W[j, h] < 0 else "same_hemisphere"] += 1
+    return out
+
+
+def same_up_to_sign(a: Codebook, b: Codebook, atol: float = 1e-9) -> bool:
+    """Two codebooks with the same codes, the same member of every row and omega^G equal once
+    each code's hand quaternion is put on one hemisphere (what a build that treats q and -q
+    alike gives on rows whose hand quaternions were negated)."""
+    if a.n_codes != b.n_codes or not np.array_equal(a.code_of_row, b.code_of_row):
+        return False
+    h = LAYOUT.hand_quat
+    ga, gb = a.grasps.copy(), b.grasps.copy()
+    gb[:, h] *= np.where(np.sum(ga[:, h] * gb[:, h], axis=1) < 0, -1.0, 1.0)[:, None]
+    return bool(np.allclose(ga, gb, atol=atol) and np.allclose(a.codes[:, :LAYOUT.grasp.start],
+                                                                b.codes[:, :LAYOUT.grasp.start], atol=atol))
