@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping, Sequence
-from concurrent.futures import Executor
+from concurrent.futures import Executor, ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -115,22 +115,30 @@ def ours_at(rows: np.ndarray, n: int | str, params: NetworkParameters = NetworkP
 
 def plan_sweep(table: Any, sizes: Sequence[int | str] = (*SIZES, ALL), seed: int = 0) -> list[dict[str, Any]]:
     """The sweep's points, each with its fitted planner (``"planner"``), not yet run."""
+    return [p for n in sizes for p in plan_size(table, n, seed)] + [plan_nearest(table)]
+
+
+def plan_nearest(table: Any) -> dict[str, Any]:
+    """The nearest raw candidate's point (every candidate a code)."""
+    return {"requested": ALL, "method": NEAREST, "codes": len(table), "met": True, "note": "every candidate",
+            "per_task": _split(len(table), table), "planner": baselines.NearestCandidatePlanner().fit(table)}
+
+
+def plan_size(table: Any, n: int | str, seed: int = 0) -> list[dict[str, Any]]:
+    """The points of one size ``n``: ours and the three others at its codes per task."""
     points: list[dict[str, Any]] = []
-    for n in sizes:
-        ours = ours_at(table.psi, n)
-        cb = ours["codebook"]
-        per_task = baselines.codes_per_task(cb) if ours["met"] else _split(int(n), table)
-        base = {"requested": n}
-        points.append({**base, "method": OURS, "codes": cb.n_codes, "per_task": baselines.codes_per_task(cb),
-                       "met": ours["met"], "scale": ours["scale"], "note": ours["note"], "tried": ours["tried"],
-                       "planner": CodebookPlanner.prefit(cb, learn=False)})
-        for method, cls in ((KMEANS, baselines.KMeansPlanner), (KMEDOIDS, baselines.KMedoidsPlanner),
-                            (SUBSET, RandomSubsetPlanner)):
-            points.append({**base, "method": method, "codes": sum(per_task.values()), "per_task": per_task,
-                           "met": True, "note": "" if ours["met"] else "ours not met: N split by candidates",
-                           "planner": cls(per_task, random_state=seed).fit(table)})
-    points.append({"requested": ALL, "method": NEAREST, "codes": len(table), "met": True, "note": "every candidate",
-                   "per_task": _split(len(table), table), "planner": baselines.NearestCandidatePlanner().fit(table)})
+    ours = ours_at(table.psi, n)
+    cb = ours["codebook"]
+    per_task = baselines.codes_per_task(cb) if ours["met"] else _split(int(n), table)
+    base = {"requested": n}
+    points.append({**base, "method": OURS, "codes": cb.n_codes, "per_task": baselines.codes_per_task(cb),
+                   "met": ours["met"], "scale": ours["scale"], "note": ours["note"], "tried": ours["tried"],
+                   "planner": CodebookPlanner.prefit(cb, learn=False)})
+    for method, cls in ((KMEANS, baselines.KMeansPlanner), (KMEDOIDS, baselines.KMedoidsPlanner),
+                        (SUBSET, RandomSubsetPlanner)):
+        points.append({**base, "method": method, "codes": sum(per_task.values()), "per_task": per_task,
+                       "met": True, "note": "" if ours["met"] else "ours not met: N split by candidates",
+                       "planner": cls(per_task, random_state=seed).fit(table)})
     return points
 
 
@@ -141,16 +149,25 @@ def run_sweep(table: Any, queries: Sequence[Query], cache: TrialCache, executor:
     Returns ``{"points": [...], "queries": n, "cache": {...}}``; each point has its
     successes, trials, 95 % Wilson interval, and how many of its trials were first run for
     it (``ran``) or shared with an earlier point (``shared``)."""
-    points = plan_sweep(table, sizes, seed)
     requests: list[Request] = [request_of(q) for q in queries]
-    jobs, owner = [], []
-    for i, p in enumerate(points):
-        for q, r in zip(queries, requests):
-            jobs.append((q, p["planner"].plan(r).grasp))
-            owner.append(i)
     before = cache.stats.executed
     known = set(cache.trials)
-    outcomes = cache.run(jobs, executor=executor)
+    points: list[dict[str, Any]] = []
+    jobs, owner, outcomes = [], [], []
+    # The next size is fitted (a thread) while this size's trials run in the workers: the
+    # fits of ours, k-means and k-medoids are what would otherwise leave the workers idle.
+    with ThreadPoolExecutor(1) as fitting:
+        planned = [fitting.submit(plan_size, table, n, seed) for n in sizes] + [fitting.submit(plan_nearest, table)]
+        for future in planned:
+            got = future.result()
+            batch = []
+            for p in got if isinstance(got, list) else [got]:
+                points.append(p)
+                for q, r in zip(queries, requests):
+                    batch.append((q, p["planner"].plan(r).grasp))
+                    owner.append(len(points) - 1)
+            jobs += batch
+            outcomes += cache.run(batch, executor=executor)
     first: dict[str, int] = {}
     for i, (q, g) in zip(owner, jobs):
         first.setdefault(trial_key(q, g, _physics()), i)
