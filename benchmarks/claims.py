@@ -162,6 +162,8 @@ def run_learning_study(args, cache, executor) -> None:
 
 def gather(out: Path) -> dict:
     """Every study's JSON in ``out`` as one result for claims_table."""
+    import numpy as np
+
     result = json.loads((out / "claims.json").read_text()) if (out / "claims.json").is_file() else {}
     sweeps = {p.stem: json.loads(p.read_text()) for p in sorted((out / "sweep").glob("*.json"))}
     if sweeps:
@@ -178,7 +180,12 @@ def gather(out: Path) -> dict:
         result["delta_validation"] = next(iter(validation.values()))
     costs = [json.loads(line) for line in (out / "costs.jsonl").read_text().splitlines()] \
         if (out / "costs.jsonl").is_file() else []
+    # Each run is costed at the lower of its two yardsticks (Cost.done) and, as the demo is, at their
+    # mean; under a load that comes and goes the two differ, so both are stated.
     result["costs"] = {"runs": costs, "bare_arm_step_equivalents": sum(c["bare_arm_step_equivalents"] for c in costs),
+                       "bare_arm_step_equivalents_mean_yardstick": sum(
+                           c["wall_s"] * float(np.mean(c.get("bare_arm_steps_per_s_before_after",
+                                                             [c["bare_arm_steps_per_s"]]))) for c in costs),
                        "wall_s": sum(c["wall_s"] for c in costs)}
     return result
 
@@ -339,10 +346,13 @@ def main(argv=None) -> int:  # noqa: C901 (one script, read top to bottom)
     print("\n" + table)
     total = result["costs"]
     print(f"\nall runs in {args.out}: {total['wall_s']:.0f} s, {total['bare_arm_step_equivalents']:.3g} "
-          "bare-arm-step equivalents")
+          f"bare-arm-step equivalents ({total['bare_arm_step_equivalents_mean_yardstick']:.3g} at the mean of each "
+          "run's two yardsticks)")
     if args.write_notes:
         command = (f"benchmarks/claims.py --out {args.out} --studies ... (the steps under \"Seeds\" below; "
                    f"{len(total['runs'])} runs, {total['bare_arm_step_equivalents']:.2g} bare-arm-step equivalents "
+                   f"at the lower of each run's two yardsticks, "
+                   f"{total['bare_arm_step_equivalents_mean_yardstick']:.2g} at their mean, "
                    f"in {total['wall_s']:.0f} s on the shared machine), then --studies \"\" --write-notes")
         write_notes(table, command)
         for png in ("convergence.png", "code_budget.png", "learning.png"):
