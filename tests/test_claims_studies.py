@@ -249,3 +249,34 @@ def test_a_learning_replay_through_the_cache_is_the_replay_itself(fake_sim, monk
     planner = CodebookPlanner.prefit(learning._copy(cb), learn=True)
     list(rp.replay(planner, queries, CachedReplayExecutor(cache), max_attempts=max_attempts))
     assert len(fake_sim) == n and planner.codebook_.to_bytes() == runs[0][1]
+
+
+def test_update_effects_replay_the_study_without_simulating_again(fake_sim):
+    """learned_codebook is ours after the stream as run_learning had it (the held-out grasps
+    match its last point), nothing is simulated again, and every held-out query gets one kind."""
+    import warnings
+
+    from kbgrasp.som import LayeredNetwork
+    from kbgrasp import psi
+
+    X = knife_like(seed=0)
+    table = _table(X)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cb = LayeredNetwork(psi.LAYOUT).fit(X).codebook_
+        stream, held = learning.paper_sets(0, 6, 4)
+        cache = TrialCache(fingerprint="x")
+        r = learning.run_learning(cb, table, stream, held, cache, max_attempts=2, points=3)
+        n = len(fake_sim)
+        after = learning.learned_codebook(cb, stream, cache, max_attempts=2, points=3)
+        effects = learning.update_effects(cb, after, held, cache)
+    assert len(fake_sim) == n
+    last = r["planners"][learning.OURS]["curve"][-1]
+    grasps = [hashlib.sha256(np.asarray(after.grasps[after.select(q.task, q.knife.as_cm, q.placement.quat)],
+                                        dtype=float).tobytes()).hexdigest()[:12] for q in held]
+    assert grasps == last["grasps"] and [e["after"] for e in effects] == last["outcomes"]
+    assert [e["before"] for e in effects] == r["planners"][learning.FROZEN]["curve"][-1]["outcomes"]
+    assert all(e["kind"] in learning.EFFECT_KINDS for e in effects) and len(effects) == len(held)
+    assert (sum(e["kind"] == learning.UNCHANGED for e in effects) == len(held) - last["changed"])
+    table_md = learning.effects_table(effects)
+    assert table_md.startswith("| the code a held-out query selects")

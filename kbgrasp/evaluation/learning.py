@@ -227,6 +227,86 @@ def run_learning(codebook: Codebook, table: Any, stream: Sequence[Query], held: 
     return out
 
 
+# -- what the updates did to the held-out queries ---------------------------------------------
+# How the code a held-out query selects after the stream relates to the updates:
+UNCHANGED = "the same G as built"
+NEW_MODEL = "a code of a generalized model made of stream successes only"
+STREAM_CODE = "a code of stream successes only, in a model of collected candidates"
+MIXED_CODE = "a code mixing stream successes and collected candidates"
+RESHUFFLED = "a rebuilt code of collected candidates only"
+EFFECT_KINDS = (UNCHANGED, NEW_MODEL, STREAM_CODE, MIXED_CODE, RESHUFFLED)
+
+
+def learned_codebook(codebook: Codebook, stream: Sequence[Query], cache: TrialCache, executor: Executor | None = None,
+                     max_attempts: int = 3, points: int = 3) -> Codebook:
+    """Ours after the whole stream, replayed as :func:`run_learning` does (the same rounds and
+    slices, through ``cache``: nothing is simulated again that the study ran)."""
+    planner = CodebookPlanner.prefit(_copy(codebook), learn=True)
+    marks = checkpoints_of(len(stream), points)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GrowthCapWarning)
+        for a, b in zip([0, *marks[:-1]], marks):
+            list(replay(planner, list(stream[a:b]), CachedReplayExecutor(cache, executor), max_attempts=max_attempts))
+    return planner.codebook_
+
+
+def update_effects(codebook: Codebook, after: Codebook, held: Sequence[Query], cache: TrialCache,
+                   executor: Executor | None = None) -> list[dict[str, Any]]:
+    """Per held-out query: the code selected as built (``codebook``) and after the stream
+    (``after``, :func:`learned_codebook`), each's success (through ``cache``), which of
+    :data:`EFFECT_KINDS` the code after is, its members and stream successes among them, its
+    model's dims, and the yaw between the query and the code's orientation neuron."""
+    n0 = codebook.X.shape[0]
+    rows_of_model = {}
+    for root in after.roots:
+        for d in root.children:
+            for o in d.children:
+                for g in o.children:
+                    rows_of_model[tuple(np.sort(g.rows))] = d.rows
+    out = []
+    picks = [(q, codebook.select(q.task, q.knife.as_cm, q.placement.quat),
+              after.select(q.task, q.knife.as_cm, q.placement.quat)) for q in held]
+    trials = cache.run([(q, np.array(g, dtype=float)) for q, c0, c1 in picks
+                        for g in (codebook.grasps[c0], after.grasps[c1])], executor=executor)
+    for k, (q, c0, c1) in enumerate(picks):
+        members = after.members(c1)
+        stream_rows = int(np.sum(members >= n0))
+        model = rows_of_model[tuple(np.sort(members))]
+        if np.array_equal(codebook.grasps[c0], after.grasps[c1]):
+            kind = UNCHANGED
+        elif not np.any(model < n0):
+            kind = NEW_MODEL
+        elif stream_rows == members.size:
+            kind = STREAM_CODE
+        elif stream_rows:
+            kind = MIXED_CODE
+        else:
+            kind = RESHUFFLED
+        o = after.codes[c1, SLICE_O]
+        yaw = float(np.degrees(2.0 * np.arctan2(o[3], o[0])) % 360.0)
+        out.append({"task": q.task.value, "dims": [float(v) for v in q.knife.as_cm], "yaw": float(q.yaw_deg),
+                    "before": bool(trials[2 * k].success), "after": bool(trials[2 * k + 1].success),
+                    "stage_after": trials[2 * k + 1].stage, "kind": kind, "members": int(members.size),
+                    "stream_members": stream_rows, "code_dims": [float(v) for v in after.codes[c1, SLICE_D]],
+                    "code_yaw": yaw, "yaw_gap": abs((yaw - float(q.yaw_deg) + 180.0) % 360.0 - 180.0)})
+    return out
+
+
+def effects_table(effects: Sequence[dict[str, Any]]) -> str:
+    """Markdown: per kind of code after the stream, the held-out queries, kept / gained / lost,
+    and how many are more than 30 deg of yaw from the code's orientation neuron."""
+    lines = ["| the code a held-out query selects after the stream | queries | succeeded before -> after: kept | "
+             "gained | lost | failed both | yaw gap > 30 deg |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for kind in EFFECT_KINDS:
+        e = [x for x in effects if x["kind"] == kind]
+        if not e:
+            continue
+        lines.append(f"| {kind} | {len(e)} | {sum(x['before'] and x['after'] for x in e)} | "
+                     f"{sum(x['after'] and not x['before'] for x in e)} | {sum(x['before'] and not x['after'] for x in e)} | "
+                     f"{sum(not x['before'] and not x['after'] for x in e)} | {sum(x['yaw_gap'] > 30 for x in e)} |")
+    return "\n".join(lines)
+
+
 def sign_test(before: Sequence[bool], after: Sequence[bool]) -> dict[str, Any]:
     """Paired: held-out queries gained (failed before, succeeded after) and lost, and the
     two-sided exact binomial p of as uneven a split of the discordant pairs."""
