@@ -2,8 +2,10 @@
 
 :func:`run_claims` measures, on the given knowledge bases and the seeded synthetic sets:
 
-* **sign** -- codes and layer-4 sign-sibling pairs with the plain and the sign-invariant
-  layer 4 (:mod:`kbgrasp.planner.codes`);
+* **sign** -- codes, layer-4 sign-sibling pairs and close sibling pairs with the plain and the
+  sign-invariant layer 4 (:mod:`kbgrasp.planner.codes`), and the flip test the verdict comes
+  from (the build on rows with a seeded half of their hand quaternions negated is the same
+  codebook up to the codes' signs);
 * **the 36** -- codes under each reading of eq 10 (log base 2, e, 10) and of the initial
   sizes (2^K in every layer, one neuron grown progressively in every layer, or 2^K for the
   dims and one for orientation and grasp), and the delta readings;
