@@ -9,7 +9,7 @@ For each knowledge base: ours replayed on the stream as the study did (the same 
 model made of stream successes only, a stream-only or mixed code in a model of collected
 candidates, a rebuilt code of collected candidates), kept / gained / lost, and the yaw between
 the query and the code. Prints one table per knowledge base and pooled, and writes
-``OUT/update_effects.json``.
+``OUT/update_effects_WORLD.json``.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def main(argv=None) -> int:
         print(f"\n{db.name}: {codebook.n_codes} -> {after.n_codes} codes after the stream\n{effects_table(effects)}")
     print(f"\npooled over {len(dbs)} knowledge bases ({len(everything)} held-out queries):\n{effects_table(everything)}")
     print(f"\ntrials simulated now: {cache.stats.executed} (0 when the study's cache holds every trial)")
-    (args.out / "update_effects.json").write_text(json.dumps(per_kb, indent=1) + "\n")
+    (args.out / f"update_effects_{args.world}.json").write_text(json.dumps(per_kb, indent=1) + "\n")
     return 0
 
 
