@@ -218,6 +218,12 @@ class CameraRig:
                    scale: int = 1) -> np.ndarray:
         """The exact depth [m] of the window (u0, v0, w, h) in pixels of ``scale`` full pixels
         (default: the full frame)."""
+        return self._read_depth(self._draw_depth(data, mount, window, scale))
+
+    def _draw_depth(self, data: mujoco.MjData, mount: CameraMount, window: tuple[int, int, int, int] | None = None,
+                    scale: int = 1) -> mujoco.MjrRect:
+        """Hand the window's depth pass to the renderer (it rasterizes in its own thread from
+        the flush on); :meth:`_read_depth` waits for it and reads it."""
         s = mount.sensor
         u0, v0, w, h = window or (0, 0, s.width // scale, s.height // scale)
         self._update(data, mount, depth=True)
@@ -233,7 +239,11 @@ class CameraRig:
         finally:
             GL.glColorMask(GL.GL_TRUE, GL.GL_TRUE, GL.GL_TRUE, GL.GL_TRUE)
             self._segment(False)
-        buffer = np.empty((h, w), dtype=np.float32)
+        GL.glFlush()  # llvmpipe starts rasterizing here, not when the pixels are read
+        return rect
+
+    def _read_depth(self, rect: mujoco.MjrRect) -> np.ndarray:
+        buffer = np.empty((rect.height, rect.width), dtype=np.float32)
         mujoco.mjr_readPixels(None, buffer, rect, self.context)
         return _metric_depth(np.flipud(buffer), self.model)
 
@@ -289,18 +299,30 @@ class CameraRig:
         return u0, v0, u1 - u0, v1 - v0
 
     def capture(self, data: mujoco.MjData, rng: np.random.Generator, rgb: bool = False) -> list[Frame]:
-        """Every camera's picture; the sensor's error drawn from ``rng`` (camera by camera, in order)."""
-        frames = []
+        """Every camera's picture; the sensor's error drawn from ``rng`` (camera by camera, in order).
+        Without colour, each camera's sensor model runs while the next camera's window rasterizes."""
         box = self.find_objects(data)
-        for mount in self.mounts:
-            window = None if box is None else self.find_window(data, mount, box)
-            colour = self.rgb(data, mount) if rgb else None
+        windows = [None if box is None else self.find_window(data, mount, box) for mount in self.mounts]
+        colours = [self.rgb(data, mount) if rgb else None for mount in self.mounts]
+        frames: list[Frame | None] = [None] * len(self.mounts)
+        exact: np.ndarray | None = None  # the last window read, not yet through the sensor model
+        last = -1
+        for i, (mount, window) in enumerate(zip(self.mounts, windows)):
             if window is None:
-                frames.append(Frame(mount, np.zeros((0, 0), dtype=np.float32), (0, 0), colour))
+                frames[i] = Frame(mount, np.zeros((0, 0), dtype=np.float32), (0, 0), colours[i])
                 continue
-            depth = sensor_depth(self.true_depth(data, mount, window), mount, rng, window[0])
-            frames.append(Frame(mount, depth, window[:2], colour))
-        return frames
+            rect = self._draw_depth(data, mount, window)
+            if exact is not None:
+                frames[last] = self._sensed(exact, last, windows[last], rng, colours[last])
+            exact, last = self._read_depth(rect), i
+        if exact is not None:
+            frames[last] = self._sensed(exact, last, windows[last], rng, colours[last])
+        return frames  # type: ignore[return-value]
+
+    def _sensed(self, exact: np.ndarray, i: int, window: tuple[int, int, int, int], rng: np.random.Generator,
+                colour: np.ndarray | None) -> Frame:
+        mount = self.mounts[i]
+        return Frame(mount, sensor_depth(exact, mount, rng, window[0]), window[:2], colour)
 
     def close(self) -> None:
         if self.context is not None:
