@@ -20,7 +20,9 @@ frustum narrowed to it. Its pixels are the full image's pixels (tested); the
 pixels outside it hold only the table, the floor and the robot, which perception removes
 anyway. Only depth is needed to perceive; colour (full frame) is rendered for recordings.
 The offscreen buffer has no multisampling and no shadow map (depth needs neither; both
-cost several times the render on llvmpipe).
+cost several times the render on llvmpipe); the depth passes write no colour, draw no sites
+(markers, nothing a camera sees) and draw each plane (the floor) as a box out past the sensor's
+range (MuJoCo's plane is some 10^4 quads).
 
 What is in the picture: everything on the table. The paper world's cutting board stands in
 for the board the stroke is made on: it collides only during the stroke and hangs above the
