@@ -17,6 +17,7 @@ selected a code that carries one. Costs nothing but trials: 108 a cell for one t
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 from collections import Counter
@@ -46,9 +47,15 @@ def lazy_fingers(grasp: np.ndarray) -> list[int]:
     return [i for i in range(3) if g.finger_speed[i] < SLOW and g.strain_target[i] < 0.0]
 
 
+@functools.lru_cache(maxsize=None)
+def _codebook(path: str):
+    """The built codebook of ``path``, read once per worker."""
+    return KnowledgeBase.open(path, readonly=True).load_built_codebook("som")[0]
+
+
 def _trial(job: tuple) -> tuple:
     path, timestep, name, yaw, task = job
-    codebook, _ = KnowledgeBase.open(path, readonly=True).load_built_codebook("som")
+    codebook = _codebook(path)
     query = Query(PRESETS[name], yaw, Task(task))
     code = select(codebook, query)
     grasp = codebook.grasps[code].copy()

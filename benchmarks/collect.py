@@ -314,10 +314,10 @@ def main() -> int:
         # reading at the start can sit far from the speed the run had; part 1's costs use
         # the mean of the two (as the demo's summary does), and both readings are printed.
         after = bare_arm_steps_per_second()
-        start_bare, bare = bare, (bare + after) / 2
+        run_bare = (bare + after) / 2
         report["bare_arm_steps_per_s_after_collection"] = after
-        print(f"bare arm {start_bare:,.0f} steps/s before the collection, {after:,.0f} after: part 1 costs at "
-              f"their mean, {bare:,.0f}")
+        print(f"bare arm {bare:,.0f} steps/s before the collection, {after:,.0f} after: part 1 costs at "
+              f"their mean, {run_bare:,.0f}")
         print(f"full collection ({r['command']}):")
         print(f"  slots {s['slots']['requested']}, candidates {s['slots']['candidates']}, "
               f"exhausted {s['slots']['exhausted']}")
@@ -325,15 +325,15 @@ def main() -> int:
               f"attempts per slot mean {s['attempts']['per_slot_mean']:.3f} max {s['attempts']['per_slot_max']} "
               f"(histogram {s['attempts']['per_slot_histogram']})")
         print(f"  failures by stage: {s['failures_by_stage']}")
-        per_attempt = r["trial_wall_s"] / r["attempts"] * bare
-        per_attempt_all = r["process_wall_s"] * args.workers / r["attempts"] * bare
+        per_attempt = r["trial_wall_s"] / r["attempts"] * run_bare
+        per_attempt_all = r["process_wall_s"] * args.workers / r["attempts"] * run_bare
         report["attempt_bare_steps"] = {"trial": per_attempt, "process_x_workers": per_attempt_all}
         print(f"  an attempt costs {per_attempt:,.0f} bare-arm steps (its trial's wall time), "
               f"{per_attempt_all:,.0f} with the process's share (wall x workers / attempts: spawn, imports, "
               f"scene builds, writes); target <= {TARGET_ATTEMPT_BARE_STEPS:,}: "
               f"{'met' if per_attempt_all <= TARGET_ATTEMPT_BARE_STEPS else 'NOT met'}")
         print(f"  wall time {r['process_wall_s']:.1f} s (process; collect's own loop {r['collect_wall_s']:.1f} s) "
-              f"= {r['process_wall_s'] * bare:.2e} bare-arm-step equivalents")
+              f"= {r['process_wall_s'] * run_bare:.2e} bare-arm-step equivalents")
         print(f"  trials/s {r['trials_per_s']:.2f}; simulated {r['trial_sim_s']:.0f} s "
               f"({r['trial_sim_s'] / r['process_wall_s']:.1f}x real time)")
         print(f"  mj_step: {r['mj_step_s']:.1f} s = {100 * r['mj_step_of_trial_wall']:.1f} % of the trials' wall time, "
@@ -346,10 +346,9 @@ def main() -> int:
               f"workers (the rest: spawn + imports, scene builds, DB writes, idle tail)")
         for task, t in sorted(r["per_task"].items()):
             n = t["attempts"]
-            print(f"  {task}: {n} attempts, {t['wall_s'] / n * bare:,.0f} bare-arm steps ({t['wall_s'] / n:.3f} s) "
+            print(f"  {task}: {n} attempts, {t['wall_s'] / n * run_bare:,.0f} bare-arm steps ({t['wall_s'] / n:.3f} s) "
                   f"and {t['sim_s'] / n:.2f} s sim per attempt; mj_step {100 * t['mj_step_s'] / t['wall_s']:.1f} %, "
-                  f"Python + IK {(t['wall_s'] - t['mj_step_s']) / n * bare:,.0f} bare-arm steps per attempt")
-        bare = start_bare
+                  f"Python + IK {(t['wall_s'] - t['mj_step_s']) / n * run_bare:,.0f} bare-arm steps per attempt")
     yaws = [float(y) for y in args.profile_yaws.split(",")]
     print(f"\nin-process breakdown (6 knives x yaws {args.profile_yaws} x 2 tasks, one core):", flush=True)
     p = profile_parts(args.seed, yaws)

@@ -101,16 +101,24 @@ def sign_siblings(codebook: Codebook, delta_max: float | None = None) -> int:
     spec = codebook.tree.layers[2]
     limit = spec.delta_max if delta_max is None else delta_max
     h = LAYOUT.hand_quat
-    n = 0
+    return sum(1 for a, b in _sibling_pairs(codebook) if a[h] @ b[h] < 0 and _sign_free_sq_dist(a, b) < limit ** 2)
+
+
+def _sibling_pairs(codebook: Codebook):
+    """Every pair of layer-4 siblings' omega^G (the codes under one orientation neuron)."""
     for t in codebook.roots:
         for d in t.children:
             for o in d.children:
                 W = np.stack([g.weight for g in o.children])
                 for i in range(len(W)):
                     for j in range(i + 1, len(W)):
-                        if W[i, h] @ W[j, h] < 0 and sq_dist_to(W[i:i + 1], W[j], slice(h.start, h.stop))[0] < limit ** 2:
-                            n += 1
-    return n
+                        yield W[i], W[j]
+
+
+def _sign_free_sq_dist(a: np.ndarray, b: np.ndarray) -> float:
+    """Layer 4's squared distance of two omega^G, the hand quaternion compared up to its sign."""
+    h = LAYOUT.hand_quat
+    return float(sq_dist_to(a[None, :], b, slice(h.start, h.stop))[0])
 
 
 def close_siblings(codebook: Codebook, within: float | None = None) -> dict[str, int]:
@@ -124,16 +132,11 @@ def close_siblings(codebook: Codebook, within: float | None = None) -> dict[str,
     h = LAYOUT.hand_quat
     within = codebook.tree.layers[2].delta_max if within is None else within
     out = {"pairs": 0, "same_hemisphere": 0, "opposite_hemisphere": 0, "sibling_pairs": 0}
-    for t in codebook.roots:
-        for d in t.children:
-            for o in d.children:
-                W = np.stack([g.weight for g in o.children])
-                for i in range(len(W)):
-                    for j in range(i + 1, len(W)):
-                        out["sibling_pairs"] += 1
-                        if sq_dist_to(W[i:i + 1], W[j], slice(h.start, h.stop))[0] < within ** 2:
-                            out["pairs"] += 1
-                            out["opposite_hemisphere" if W[i, h] @ W[j, h] < 0 else "same_hemisphere"] += 1
+    for a, b in _sibling_pairs(codebook):
+        out["sibling_pairs"] += 1
+        if _sign_free_sq_dist(a, b) < within ** 2:
+            out["pairs"] += 1
+            out["opposite_hemisphere" if a[h] @ b[h] < 0 else "same_hemisphere"] += 1
     return out
 
 

@@ -259,11 +259,10 @@ class Simulation:
         return self.data.xpos[self._knife].copy(), self.data.xmat[self._knife].reshape(3, 3).copy()
 
     def knife_in_palm(self) -> tuple[np.ndarray, np.ndarray]:
-        # Views, not copies: pose_in_frame makes new arrays (the slip monitor calls this
-        # after every control update).
-        data = self.data
-        return pose_in_frame(data.xpos[self._knife], data.xmat[self._knife].reshape(3, 3),
-                             data.site_xpos[self._palm], data.site_xmat[self._palm].reshape(3, 3))
+        # On the cached views, not copies: pose_in_frame makes new arrays (the slip monitor
+        # calls this after every control update).
+        return pose_in_frame(self._xpos[self._knife], self._xmat[self._knife].reshape(3, 3),
+                             self._site_xpos[self._palm], self._site_xmat[self._palm].reshape(3, 3))
 
     def palm_in_knife(self) -> tuple[np.ndarray, np.ndarray]:
         return pose_in_frame(*self.palm_pose(), *self.knife_pose())
@@ -275,12 +274,10 @@ class Simulation:
     def slip(self) -> tuple[float, float]:
         """Knife motion in the hand since the reference: ([m] at the bbox centre, [rad]).
 
-        The slip monitors call this after every control update, so it is knife_in_palm,
-        the norm and rotation_angle written out on the cached views: the same arithmetic
-        in the same order, identical to the bit."""
-        palm_t = self._site_xmat[self._palm].reshape(3, 3).T
-        pos = palm_t @ (self._xpos[self._knife] - self._site_xpos[self._palm])
-        mat = palm_t @ self._xmat[self._knife].reshape(3, 3)
+        The slip monitors call this after every control update, so the norm and
+        rotation_angle are written out on plain floats: the same arithmetic in the same
+        order, identical to the bit."""
+        pos, mat = self.knife_in_palm()
         ref_pos, ref_mat = self.reference
         d = pos - ref_pos
         cos = ((ref_mat.T @ mat).trace() - 1.0) / 2.0
@@ -338,8 +335,11 @@ class Simulation:
         total = 0.0
         for force in forces:
             total += force
-        parts = {self._part_of[g1] if g1 in self._part_of else self._part_of[g2] for g1, g2 in pairs.tolist()}
-        return total, parts
+        return total, self._knife_parts(pairs)
+
+    def _knife_parts(self, pairs: np.ndarray) -> set[str]:
+        """The knife parts of contact geom pairs (K, 2) that each hold a knife geom."""
+        return {self._part_of[g1] if g1 in self._part_of else self._part_of[g2] for g1, g2 in pairs.tolist()}
 
     def board_force_total(self) -> float:
         """[N] the normal force of every contact on the board, read from its touch sensor: what
@@ -356,12 +356,10 @@ class Simulation:
             return set(), False
         pairs = self.data.contact.geom[found]
         hand = bool(self._hand_geom_mask[pairs].any())
-        on_knife = pairs[self._knife_geom_mask[pairs].any(axis=1)].tolist()
-        return {self._part_of[g1] if g1 in self._part_of else self._part_of[g2] for g1, g2 in on_knife}, hand
+        return self._knife_parts(pairs[self._knife_geom_mask[pairs].any(axis=1)]), hand
 
     def hand_touches_board(self) -> bool:
-        found = self._contacts_with(self._board_mask)
-        return bool(found.size) and bool(self._hand_geom_mask[self.data.contact.geom[found]].any())
+        return self.board_touches()[1]
 
     def is_hand_geom(self, name: str) -> bool:
         return name.startswith(HAND_PREFIX)
