@@ -30,10 +30,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="the claims run's --out (its trials.jsonl and kbs/)")
     ap.add_argument("--world", choices=("paper", "field"), default="paper")
     ap.add_argument("--db", action="append", type=Path, default=[], help="knowledge bases (default OUT/kbs/WORLD_s*.sqlite)")
-    ap.add_argument("--stream", type=int, default=24, help="as the study ran it (claims.py --stream)")
-    ap.add_argument("--held-out", type=int, default=24)
+    ap.add_argument("--stream", type=int, default=16, help="as the study ran it (claims.py --stream)")
+    ap.add_argument("--held-out", type=int, default=16)
+    ap.add_argument("--field-stream", type=int, default=3, help="as the study ran it (claims.py --field-stream)")
+    ap.add_argument("--field-held-out", type=int, default=3)
     ap.add_argument("--max-attempts", type=int, default=3)
-    ap.add_argument("--points", type=int, default=3)
+    ap.add_argument("--points", type=int, default=2, help="as the study ran it (claims.py --points; --full: 3)")
     args = ap.parse_args(argv)
 
     from kbgrasp.evaluation.learning import effects_table, field_sets, learned_codebook, paper_sets, update_effects
@@ -49,7 +51,7 @@ def main(argv=None) -> int:
         if args.world == "paper":
             stream, held = paper_sets(seed, args.stream, args.held_out)
         else:
-            stream, held = field_sets(seed, max(1, args.stream // 6), max(1, args.held_out // 6))
+            stream, held = field_sets(seed, args.field_stream, args.field_held_out)
         after = learned_codebook(codebook, stream, cache, None, args.max_attempts, args.points)
         effects = update_effects(codebook, after, held, cache)
         per_kb[db.stem] = {"codes": [codebook.n_codes, after.n_codes], "effects": effects}

@@ -58,22 +58,31 @@ def sweep_queries(yaws: Sequence[float] = DEFAULT_YAWS) -> list[Query]:
 
 
 class RandomSubsetPlanner(baselines.FlatPlanner):
-    """Eq 13 among ``sizes[task]`` candidates of each task drawn at random (seeded by
-    ``random_state`` and the total size), without replacement."""
+    """Eq 13 among ``sizes[task]`` candidates of each task drawn at random without replacement:
+    the first ``sizes[task]`` of one random order of the task's candidates (seeded by
+    ``random_state`` and the task), so the subsets of one seed are **nested** across sizes (the
+    12 are among the 24, the 24 among the 36, ...). Each is still a uniform random subset of its
+    size; nested, a query whose nearest drawn candidate is among the smaller subset picks the
+    same candidate at both sizes, and the trial cache runs that trial once (common random
+    numbers: the sizes differ only by the candidates added)."""
 
     def __init__(self, sizes: Mapping[Task, int], random_state: int = 0) -> None:
         self.sizes, self.random_state = sizes, random_state
 
-    def _codebook(self, table: Any) -> baselines.FlatCodebook:
-        rng = np.random.default_rng([self.random_state, 23, sum(self.sizes.values())])
-        rows = []
-        for task in Task:
+    def drawn(self, table: Any) -> np.ndarray:
+        """The table rows drawn (indices, ascending within each task)."""
+        out = []
+        for k_task, task in enumerate(Task):
             k = self.sizes.get(task, 0)
             idx = np.flatnonzero(np.all(table.psi[:, SLICE_T] == task_code(task), axis=1))
             if not 0 <= k <= idx.size:
                 raise ValueError(f"cannot draw {k} of {idx.size} {task.value} candidates")
-            rows.append(table.psi[np.sort(rng.choice(idx, size=k, replace=False))])
-        return baselines.FlatCodebook(np.vstack(rows))
+            order = np.random.default_rng([self.random_state, 23, k_task]).permutation(idx.size)
+            out.append(idx[np.sort(order[:k])])
+        return np.concatenate(out)
+
+    def _codebook(self, table: Any) -> baselines.FlatCodebook:
+        return baselines.FlatCodebook(table.psi[self.drawn(table)])
 
 
 def _split(n: int, table: Any) -> dict[Task, int]:

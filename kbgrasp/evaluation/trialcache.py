@@ -16,6 +16,7 @@ never read (its outcomes came from other physics).
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import time
@@ -132,8 +133,16 @@ class TrialCache:
     def _store(self, key: str, trial: CachedTrial) -> None:
         self.trials[key] = trial
         if self.path is not None:
-            with self.path.open("a") as f:
-                f.write(json.dumps({"key": key, "trial": asdict(trial)}) + "\n")
+            # Several processes may append to one file (benchmarks/claims.py --studies all runs its
+            # steps side by side): one locked write a line, so lines never interleave.
+            line = (json.dumps({"key": key, "trial": asdict(trial)}) + "\n").encode()
+            with self.path.open("ab") as f:
+                fcntl.flock(f, fcntl.LOCK_EX)
+                try:
+                    f.write(line)
+                    f.flush()
+                finally:
+                    fcntl.flock(f, fcntl.LOCK_UN)
 
     def __len__(self) -> int:
         return len(self.trials)
