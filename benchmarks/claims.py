@@ -110,6 +110,7 @@ def collect_kbs(args) -> None:
                 slots = field_slots(seed, None, list(Task), args.field_placements)
                 attempts = args.field_max_attempts
             summary = collect(db, slots, seed, attempts, args.workers)
+            args.attempts_run = getattr(args, "attempts_run", 0) + summary["run"]["attempts_run"]
             with KnowledgeBase.open(db) as kb:
                 if "som" not in kb.codebook_names() or summary["run"]["slots_run"]:
                     build_codebook(kb, NetworkParameters(), DEFAULT_NAME)
@@ -360,32 +361,39 @@ def cost_breakdown(out: Path) -> str:
     runs = [r for r in runs if r["part"] == "all"]
     if not runs:
         return "(no --studies all run in this folder)"
-    lines = ["| step | wall [s] | CPU [s] | trials simulated | bare-arm-step equivalents (share) |",
-             "|---|---:|---:|---:|---:|"]
+    lines = ["| step | wall [s] | CPU [s] | trials simulated | bare-arm-step equivalents: share of the wall | "
+             "of the CPU |", "|---|---:|---:|---:|---:|---:|"]
     by_study: dict[str, list[float]] = {}
-    total = total_low = wall = 0.0
+    total = total_low = wall = cpu_total = 0.0
     for r in runs:
         mean = sum(r["bare_arm_steps_per_s_before_after"]) / 2
         for name, st in r["steps"].items():
             share = st["wall_s"] / r["workers"] * mean
-            study = name.rsplit("-s", 1)[0] if name != "cpu" else "cpu"
-            acc = by_study.setdefault(study, [0.0, 0.0])
+            on_cpu = (st.get("cpu_s") or 0.0) / r["workers"] * mean
+            study = name.rsplit("-s", 1)[0] if name != "cpu" else "cpu"  # trials: a collection's attempts too
+            acc = by_study.setdefault(study, [0.0, 0.0, 0.0])
             acc[0] += share
             acc[1] += st.get("trials_simulated") or 0
+            acc[2] += on_cpu
+            cpu_total += on_cpu
             cpu = f"{st['cpu_s']:.0f}" if st.get("cpu_s") is not None else "-"
-            lines.append(f"| {name} | {st['wall_s']:.0f} | {cpu} | {st.get('trials_simulated') or 0} | {share:.3g} |")
+            lines.append(f"| {name} | {st['wall_s']:.0f} | {cpu} | {st.get('trials_simulated') or 0} | {share:.3g} | "
+                         f"{on_cpu:.3g} |")
         idle = r["idle_core_s"] / r["workers"] * mean
-        by_study.setdefault("idle cores", [0.0, 0.0])[0] += idle
-        lines.append(f"| (cores idle: {r['idle_core_s']:.0f} core-s) | | | | {idle:.3g} |")
+        by_study.setdefault("idle cores", [0.0, 0.0, 0.0])[0] += idle
+        lines.append(f"| (cores idle: {r['idle_core_s']:.0f} core-s) | | | | {idle:.3g} | |")
         total += r["bare_arm_step_equivalents_mean_yardstick"]
         total_low += r["bare_arm_step_equivalents"]
         wall += r["wall_s"]
         sticks = " / ".join(f"{v:,.0f}" for v in r["bare_arm_steps_per_s_before_after"])
         lines.append(f"| **run: {r['wall_s']:.0f} s wall, bare arm at start / end {sticks} steps/s** | | | | "
-                     f"**{r['bare_arm_step_equivalents_mean_yardstick']:.3g}** |")
-    study = "; ".join(f"{k} {v[0]:.2g} ({v[1]:.0f} trials)" for k, v in by_study.items())
-    return ("\n".join(lines) + f"\n\nBy study (at the mean yardstick): {study}.\n**Total: {total:.3g} bare-arm-step "
-            f"equivalents at the mean of each run's two yardsticks ({total_low:.3g} at the lower), {wall:.0f} s wall.**")
+                     f"**{r['bare_arm_step_equivalents_mean_yardstick']:.3g}** | **{cpu_total:.3g}** |")
+    study = "; ".join(f"{k} {v[0]:.2g}" + (f" ({v[1]:.0f} trials; {v[2]:.2g} of CPU)" if k != "idle cores" else "")
+                      for k, v in by_study.items())
+    return ("\n".join(lines) + f"\n\nBy study (share of the wall at the mean yardstick): {study}.\n**Total: {total:.3g} "
+            f"bare-arm-step equivalents at the mean of each run's two yardsticks ({total_low:.3g} at the lower), "
+            f"{wall:.0f} s wall.** The steps' own CPU time / the workers x the mean yardstick, what the run costs "
+            f"with both cores to itself: {cpu_total:.3g}.")
 
 
 def gather(out: Path) -> dict:
@@ -579,7 +587,8 @@ def main(argv=None) -> int:  # noqa: C901 (one script, read top to bottom)
     if args.child:  # done: the scheduler reads this (and skips the step when it is run again)
         marker = {"step": args.child, "argv": [a for a in (argv if argv is not None else sys.argv[1:])][:-2],
                   "fingerprint": cache.fingerprint, "cpu_s": time.process_time(),
-                  "trials_simulated": cache.stats.executed, "trials_reused": cache.stats.reused}
+                  "trials_simulated": cache.stats.executed + getattr(args, "attempts_run", 0),
+                  "collection_attempts": getattr(args, "attempts_run", 0), "trials_reused": cache.stats.reused}
         (args.out / "steps" / f"{args.child}.json").write_text(json.dumps(marker, indent=1) + "\n")
         return 0
 
