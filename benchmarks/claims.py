@@ -621,7 +621,7 @@ def main(argv=None) -> int:  # noqa: C901 (one script, read top to bottom)
                        f"(every study at its defaults, the collection of the {len(args.kb_seeds)} x 2 knowledge bases "
                        f"included: {total['bare_arm_step_equivalents_mean_yardstick']:.2g} bare-arm-step equivalents at "
                        f"the mean of the run's two yardsticks, {total['bare_arm_step_equivalents']:.2g} at the lower, "
-                       f"{total['wall_s']:.0f} s on the shared machine; the breakdown under \"Seeds\" below")
+                       f"{total['wall_s']:.0f} s on the shared machine; the breakdown under \"Seeds\" below)")
         else:
             command = (f"`benchmarks/claims.py --out {args.out} --studies ...` (the steps under \"Seeds\" below; "
                        f"{len(total['runs'])} runs, {total['bare_arm_step_equivalents']:.2g} bare-arm-step equivalents "
