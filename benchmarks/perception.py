@@ -35,7 +35,7 @@ os.environ.setdefault("LP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from kbgrasp.knife.dims import PRESETS  # noqa: E402
-from kbgrasp.perception import Perceived, capture, estimate  # noqa: E402
+from kbgrasp.perception import Perceived, perceive, perceive_frames  # noqa: E402
 from kbgrasp.sim.scene import Placement, build_scene  # noqa: E402
 from kbgrasp.sim.trial import perception_error  # noqa: E402
 
@@ -51,7 +51,7 @@ def sweep_cases():
 def run_case(placement: Placement, seed: int) -> tuple[dict[str, float] | None, str, float]:
     scene = build_scene(placement)
     start = time.perf_counter()
-    perceived = estimate(capture(scene, scene.new_data(), np.random.default_rng(seed)))
+    perceived = perceive(scene, scene.new_data(), np.random.default_rng(seed))
     seconds = time.perf_counter() - start
     if not isinstance(perceived, Perceived):
         return None, perceived.reason, seconds
@@ -129,11 +129,11 @@ def cost(write: bool = False) -> int:
     trial_times, seeing_times = [], []
     # The first scene pays for the GL context and the robot model (once per process); not counted.
     warm = build_scene(Placement(PRESETS["train-1"], 0.0))
-    estimate(capture(warm, warm.new_data(), np.random.default_rng(0)))
+    perceive(warm, warm.new_data(), np.random.default_rng(0))
     for n, (knife, yaw) in enumerate((k, y) for k in ("train-1", "train-5", "novel-3") for y in (20, 110, 200, 290)):
         scene = build_scene(Placement(PRESETS[knife], float(yaw)))
         start = time.perf_counter()
-        perceived = estimate(capture(scene, scene.new_data(), np.random.default_rng(n)))
+        perceived = perceive(scene, scene.new_data(), np.random.default_rng(n))
         seeing_times.append(time.perf_counter() - start)
         for task in Task:
             record = run_trial(scene, task, scripted_grasp(scene.pose, task),
@@ -181,8 +181,7 @@ def figures(out: Path) -> int:
     out.mkdir(parents=True, exist_ok=True)
     placement = Placement(PRESETS["train-3"], 120.0, 0.6, -0.2)
     scene = build_scene(placement)
-    frames = capture(scene, scene.new_data(), np.random.default_rng(0), rgb=True)
-    perceived = estimate(frames)
+    perceived, frames = perceive_frames(scene, scene.new_data(), np.random.default_rng(0), rgb=True)
     print("estimate:", perceived.dims, np.round(perceived.center, 4), round(perceived.yaw_deg, 2),
           perception_error(placement, scene.pose.pos, perceived))
     frame = frames[0]

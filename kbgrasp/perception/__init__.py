@@ -15,7 +15,7 @@ from kbgrasp.perception.estimate import Perceived, PerceptionFailure, estimate
 from kbgrasp.perception.render import CameraRig, Frame
 from kbgrasp.sim.scene import Scene
 
-__all__ = ["Perceived", "PerceptionFailure", "perceive", "capture", "rig_for"]
+__all__ = ["Perceived", "PerceptionFailure", "perceive", "perceive_frames", "capture", "rig_for"]
 
 _RIG: list[CameraRig] = []  # the last model's rig (trials build one scene after another)
 
@@ -38,9 +38,29 @@ def capture(scene: Scene, data: mujoco.MjData, rng: np.random.Generator, rgb: bo
 def perceive(scene: Scene, data: mujoco.MjData | None = None, rng: np.random.Generator | int = 0,
              frames: list[Frame] | None = None) -> Perceived | PerceptionFailure:
     """The knife of ``scene`` as the cameras see it in ``data`` (default: the scene's start),
-    the sensor's error drawn from ``rng`` (a generator or a seed); ``frames`` skips the capture."""
-    if frames is None:
-        data = scene.new_data() if data is None else data
-        rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-        frames = capture(scene, data, rng)
-    return estimate(frames)
+    the sensor's error drawn from ``rng`` (a generator or a seed; the standing cameras' in turn,
+    then an on-demand camera's when the estimator asks for one); ``frames`` skips the capture."""
+    return perceive_frames(scene, data, rng, frames)[0]
+
+
+def perceive_frames(scene: Scene, data: mujoco.MjData | None = None, rng: np.random.Generator | int = 0,
+                    frames: list[Frame] | None = None, rgb: bool = False
+                    ) -> tuple[Perceived | PerceptionFailure, list[Frame]]:
+    """:func:`perceive`, and every frame it saw (an on-demand camera's, when asked for, in place
+    of its colour-only frame: for recordings, with ``rgb``)."""
+    data = scene.new_data() if data is None else data
+    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    rig = rig_for(scene.model)
+    frames = list(capture(scene, data, rng, rgb=rgb) if frames is None else frames)
+
+    def look(mount, corners):
+        at = next((i for i, f in enumerate(frames) if f.mount.name == mount.name), None)
+        frame = rig.look(data, mount, corners, rng, None if at is None else frames[at].rgb)
+        if frame is not None:
+            if at is None:
+                frames.append(frame)
+            else:
+                frames[at] = frame
+        return frame
+
+    return estimate(list(frames), look), frames

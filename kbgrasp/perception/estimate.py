@@ -31,6 +31,7 @@ pose follow the knife's). Steps (docs/perception.md says why each is what it is)
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any
@@ -42,8 +43,9 @@ import trimesh
 
 from kbgrasp.knife.dims import MAX_LENGTH_CM, MIN_LENGTH_CM, KnifeDims
 from kbgrasp.knife.geometry import BOLSTER_LENGTH_FRACTION, HANDLE_LENGTH_FRACTION
-from kbgrasp.perception.known import off_robot, on_table
+from kbgrasp.perception.known import clear_of_robot, off_robot, on_table
 from kbgrasp.perception.render import Frame, flat_rays, ray_heights
+from kbgrasp.sim.cameras import ON_DEMAND, CameraMount
 from kbgrasp.sim.scene import Placement, slot_depth
 
 SMOOTH_RADIUS = 2  # [px] the spatial filter's neighbourhood: 5 x 5
@@ -88,6 +90,13 @@ ENVELOPE_PERCENTILE = 75.0  # of the outline: the spine's straight part
 SPINE_OFFSET = 0.0  # [m] added to the outline's level
 SPINE_ABOVE = 0.003  # [m] the spine is the top when it stands this much above the handle's top face
 TIP_DROPPED_PX = 4.0  # [px] lost at the tip (chosen on the training knives of the sweep; thin blades lose more)
+HANDLE_REACH = 0.035  # [m] across the axis: the handle's far side lies within this (T <= 5 cm, half of it and a margin)
+HANDLE_LOOK_MARGIN = 0.01  # [m] the on-demand view's box past the handle zone's ends and above its top
+MAX_SIDE_ANGLE = 75.0  # [deg] an on-demand camera farther than this from the handle side's normal sees it edge-on
+
+# Asked of the rig when the standing cameras saw the handle from one side: an on-demand
+# camera's picture of the window where the given world points (the handle's box) project.
+Look = Callable[[CameraMount, np.ndarray], "Frame | None"]
 
 
 @dataclass(frozen=True)
@@ -481,8 +490,46 @@ def _thickness(side: np.ndarray, top: np.ndarray, frames: list[Frame], at: np.nd
     return from_top
 
 
-def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
-    """The knife in ``frames`` (see the module's steps), or why none could be made out."""
+def _other_side_view(look: Look, seen_from: set[int], origin: np.ndarray, axis: np.ndarray, normal: np.ndarray,
+                     handle_centre: np.ndarray, along: tuple[float, float], z: tuple[float, float],
+                     diag: dict[str, Any]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The points (and their depth RMS) an on-demand camera on the handle's unseen side sees of
+    the handle's box (``along`` the axis from ``origin``, HANDLE_REACH across it, ``z`` high):
+    of the cameras on that side whose line to the handle clears the robot's boxes, the one
+    nearest the side's normal (within MAX_SIDE_ANGLE); None if there is none or it sees nothing."""
+    best, best_angle = None, MAX_SIDE_ANGLE
+    for mount in ON_DEMAND:
+        pos = np.asarray(mount.pos)
+        side = int(np.sign((pos[:2] - origin) @ normal))
+        if side in seen_from or side == 0:
+            continue
+        d = pos[:2] - handle_centre[:2]
+        angle = float(np.degrees(np.arccos(min(1.0, abs(d @ normal) / np.linalg.norm(d)))))
+        if angle < best_angle and clear_of_robot(pos, handle_centre):
+            best, best_angle = mount, angle
+    if best is None:
+        diag["other_side"] = "none on that side in sight"
+        return None
+    corners = np.array([[*(origin + a * axis + c * normal), h] for a in along for c in (-HANDLE_REACH, HANDLE_REACH)
+                        for h in z])
+    frame = look(best, corners)
+    diag["other_side"] = best.name
+    if frame is None or frame.depth.size == 0:
+        return None
+    pts, sigma, _ = scene_points([frame])
+    return pts, sigma
+
+
+def estimate(frames: list[Frame], look: Look | None = None) -> Perceived | PerceptionFailure:
+    """The knife in ``frames`` (see the module's steps), or why none could be made out.
+    ``look``: asked for an on-demand camera's view of the handle when the cameras of ``frames``
+    saw it from one side only (its points then give T from both sides). An on-demand camera's
+    frame with depth in ``frames`` (what :func:`kbgrasp.perception.perceive_frames` returns) is
+    that view, taken instead of asking; the others come only from the standing cameras."""
+    given = {f.mount.name: f for f in frames if f.mount.on_demand and f.depth.size}
+    frames = [f for f in frames if not f.mount.on_demand]
+    if given:
+        look = lambda mount, corners: given.get(mount.name)  # noqa: E731 - the view already taken
     pts, sigma, cam = scene_points(frames)
     diag: dict[str, Any] = {"points_above_table": int(len(pts))}
     if len(pts) < MIN_POINTS:
@@ -659,9 +706,36 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     # Both sides of the handle are seen only by cameras on both sides of the knife (one camera's
     # view of a rounded handle spans its near side and, past the top, a shoulder of the far one).
     side_cams = np.unique(knife_cam[handle_zone & ~band])
-    two_sides = len({int(cam_side[k]) for k in side_cams}) == 2
-    thickness = _thickness(across[handle_zone & ~band], across[handle_zone & band], frames,
-                           _colmean(knife[handle_zone]), diag, plane, two_sides)
+    seen_sides = {int(cam_side[k]) for k in side_cams}
+    two_sides = len(seen_sides) == 2
+    side_across = across[handle_zone & ~band]
+    handle_centre = _colmean(knife[handle_zone])
+    extra_points = np.zeros((0, 3))
+    if not two_sides and look is not None:
+        # The far side from an on-demand camera on it (drawn over the handle only).
+        zone_start = lo_end if handle_low else hi_end - HANDLE_FRACTION * length
+        zone_end = lo_end + HANDLE_FRACTION * length if handle_low else hi_end
+        seen_from = seen_sides or {int(cam_side[k]) for k in np.unique(knife_cam[handle_zone])}
+        extra = _other_side_view(look, seen_from, origin, axis, normal, handle_centre,
+                                 (zone_start - HANDLE_LOOK_MARGIN, zone_end + HANDLE_LOOK_MARGIN),
+                                 (foam_z, z_top + HANDLE_LOOK_MARGIN), diag)
+        if extra is not None:
+            p3, s3 = extra
+            local3 = (p3[:, :2] - rect[:2, 2]) @ rect[:2, :2]
+            foam3 = _all_cols(np.abs(local3) <= 0.5 * extents + 0.004) & (p3[:, 2] < foam_z + FOAM_MARGIN + 2.0 * s3)
+            along3 = (p3[:, :2] - origin) @ axis
+            across3 = (p3[:, :2] - origin) @ normal
+            from_butt3 = (along3 - lo_end) if handle_low else (hi_end - along3)
+            keep3 = (~foam3 & (from_butt3 > BUTT_CLEARANCE) & (from_butt3 < HANDLE_FRACTION * length)
+                     & (np.abs(across3) < HANDLE_REACH) & (p3[:, 2] < z_top + HANDLE_LOOK_MARGIN))
+            side3 = keep3 & (p3[:, 2] <= z_top - TOP_BAND)
+            diag["other_side_points"] = int(side3.sum())
+            if side3.sum() >= MIN_FACE_POINTS:
+                side_across = np.concatenate([side_across, across3[side3]])
+                extra_points = p3[keep3]
+                two_sides = True
+    thickness = _thickness(side_across, across[handle_zone & band], frames,
+                           handle_centre, diag, plane, two_sides)
 
     # W: the knife's top above the foam (+ the slot's depth). The top is the handle's top
     # face (dense, seen from above: z_top) unless the spine stands higher (a cleaver's or a
@@ -695,4 +769,5 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     c, s = np.cos(np.radians(yaw)), np.sin(np.radians(yaw))
     x = centre[0] + c * heel_x
     y = centre[1] + s * heel_x
-    return Perceived(dims, centre, yaw, float(x), float(y), knife, diag)
+    points = np.concatenate([knife, extra_points]) if len(extra_points) else knife
+    return Perceived(dims, centre, yaw, float(x), float(y), points, diag)

@@ -35,6 +35,18 @@ def robot_boxes() -> tuple[np.ndarray, np.ndarray]:
     return np.array(lo), np.array(hi)
 
 
+def clear_of_robot(a: np.ndarray, b: np.ndarray) -> bool:
+    """True when the segment from world point ``a`` to ``b`` passes through none of the robot's
+    boxes (a camera's line of sight past the arm at ``home``; the slab test on each box)."""
+    lo, hi = robot_boxes()
+    a, d = np.asarray(a, dtype=float), np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0, t1 = (lo - a) / d, (hi - a) / d
+    near = np.where(d == 0, np.where((a > lo) & (a < hi), -np.inf, np.inf), np.minimum(t0, t1)).max(axis=1)
+    far = np.where(d == 0, np.where((a > lo) & (a < hi), np.inf, -np.inf), np.maximum(t0, t1)).min(axis=1)
+    return not bool(((near <= far) & (far >= 0.0) & (near <= 1.0)).any())
+
+
 ROBOT_CELL = 0.01  # [m] the robot's boxes rasterized into cells of this size for the lookup
 
 

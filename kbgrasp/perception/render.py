@@ -50,6 +50,11 @@ FIND_MAX_HEIGHT = 0.40  # [m]
 BOARD_RESTS = 0.002  # [m] a board whose bottom is no higher lies on the table
 PLANE_REACH_MARGIN = 1.0  # [m] a plane drawn as a box reaches this beyond the farthest point the sensor measures
 PLANE_BOX_HALF = 0.1  # [m] that box's half height (below the plane)
+# The perception context's tessellation of MuJoCo's primitives (the model's: 28 slices, 16
+# stacks, 4 quads a box face side): spheres, capsules and cylinders are only the robot's, whose
+# points are removed inside its boxes grown by 2 cm; 12 slices are within 1.5 mm of a 4.5 cm
+# capsule, inside it. Box faces keep their quads (fewer move a face's depth by a float's rounding).
+PERCEPTION_SLICES, PERCEPTION_STACKS = 12, 6
 
 
 @dataclass(frozen=True)
@@ -111,12 +116,14 @@ class CameraRig:
         self.mounts = mounts
         _gl_context(width, height)
         quality = model.vis.quality
-        saved = quality.offsamples, quality.shadowsize
-        quality.offsamples, quality.shadowsize = 0, 0  # read when the context is made; put back after
+        saved = quality.offsamples, quality.shadowsize, quality.numslices, quality.numstacks
+        # Read when the context is made; put back after.
+        quality.offsamples, quality.shadowsize = 0, 0
+        quality.numslices, quality.numstacks = PERCEPTION_SLICES, PERCEPTION_STACKS
         try:
             self.context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50.value)
         finally:
-            quality.offsamples, quality.shadowsize = saved
+            quality.offsamples, quality.shadowsize, quality.numslices, quality.numstacks = saved
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
         self.context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
         self.scene = _abstract_scene(model)
@@ -125,6 +132,8 @@ class CameraRig:
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._board = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, BOARD_GEOM)
+        self._held: mujoco.MjData | None = None  # the data whose depth scene stands (one capture's passes)
+        self._planes: list[tuple[int, np.ndarray, np.ndarray, bool]] = []
 
     def rebind(self, model: mujoco.MjModel) -> bool:
         """Draw ``model`` from now on with this rig's GL resources, if it has the same kinds
@@ -165,6 +174,13 @@ class CameraRig:
         self.camera.fixedcamid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, mount.name)
         if self.camera.fixedcamid < 0:
             raise ValueError(f"the scene has no camera {mount.name!r}")
+        if depth and self._held is data:
+            # The same scene for another camera (within one capture): only the camera and the
+            # planes' boxes, which stand under the camera, change (the same depth: tested).
+            mujoco.mjv_updateCamera(self.model, data, self.camera, self.scene)
+            self._lay_planes(mount)
+            return
+        self._held = None
         mujoco.mjv_updateScene(self.model, data, self.option, None, self.camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self.scene)
         if self.scene.ngeom >= self.scene.maxgeom:
@@ -177,6 +193,14 @@ class CameraRig:
         if depth:
             self._planes_as_boxes(mount)
 
+    def hold(self, data: mujoco.MjData | None) -> None:
+        """Keep the depth scene of ``data`` for the passes that follow (one capture: the robot,
+        the knife and the table stand still); None: update it at every pass again."""
+        self._held = None
+        if data is not None:
+            self._update(data, next(m for m in self.mounts if not m.on_demand), depth=True)
+            self._held = data
+
     def _planes_as_boxes(self, mount: CameraMount) -> None:
         """Each plane (the floor) drawn as a box whose top face is the plane, out to where the
         sensor still gives depth: MuJoCo draws an infinite plane as a grid of some 10^4 quads,
@@ -187,21 +211,28 @@ class CameraRig:
         # The farthest point of depth max_range in view: the frame's corner ray.
         corner = math.hypot(1.0, 0.5 * s.width / s.focal_px, 0.5 * s.height / s.focal_px)
         reach = s.max_range * corner + PLANE_REACH_MARGIN
+        self._planes = []
         for i in range(self.scene.ngeom):
             g = self.scene.geoms[i]
             if g.type != mujoco.mjtGeom.mjGEOM_PLANE:
                 continue
             axes = np.asarray(g.mat).reshape(3, 3)
-            normal, pos = axes[:, 2], np.asarray(g.pos, dtype=float)
-            if g.size[0] > 0 and g.size[1] > 0:  # a finite plane: its own extent
-                half = (float(g.size[0]), float(g.size[1]))
-            else:  # an infinite one (MuJoCo re-centres its grid as it likes): centred under the camera
-                offset = np.asarray(mount.pos) - pos
-                pos = pos + offset - (offset @ normal) * normal
-                half = (reach, reach)
+            normal, pos = axes[:, 2].copy(), np.asarray(g.pos, dtype=float).copy()
+            infinite = not (g.size[0] > 0 and g.size[1] > 0)
+            half = (reach, reach) if infinite else (float(g.size[0]), float(g.size[1]))
+            self._planes.append((i, pos, normal, infinite))
             g.type, g.dataid = mujoco.mjtGeom.mjGEOM_BOX, -1
             g.size[:] = (half[0], half[1], PLANE_BOX_HALF)
-            g.pos[:] = pos - PLANE_BOX_HALF * normal
+        self._lay_planes(mount)
+
+    def _lay_planes(self, mount: CameraMount) -> None:
+        """The planes' boxes placed for ``mount``: an infinite plane's (MuJoCo re-centres its
+        grid as it likes) centred under the camera, a finite one's on its own extent."""
+        for i, pos, normal, infinite in self._planes:
+            if infinite:
+                offset = np.asarray(mount.pos) - pos
+                pos = pos + offset - (offset @ normal) * normal
+            self.scene.geoms[i].pos[:] = pos - PLANE_BOX_HALF * normal
 
     def _window(self, mount: CameraMount, u0: int, v0: int, w: int, h: int, scale: int) -> mujoco.MjrRect:
         """Narrow the camera's frustum to pixels [u0, u0 + w*scale) x [v0, v0 + h*scale)."""
@@ -266,8 +297,8 @@ class CameraRig:
 
     def find_objects(self, data: mujoco.MjData) -> np.ndarray | None:
         """(2, 3) world box of what stands on the table (off the robot), from one pass at
-        1/COARSE resolution of each camera in turn until one sees something; None if none does."""
-        for mount in self.mounts:
+        1/COARSE resolution of each standing camera in turn until one sees something; None if none does."""
+        for mount in (m for m in self.mounts if not m.on_demand):
             coarse = self.true_depth(data, mount, scale=COARSE)
             rays = coarse_rays(mount)[:coarse.shape[0], :coarse.shape[1]]
             pos = mount.world_from_camera[:3, 3]
@@ -287,43 +318,59 @@ class CameraRig:
         box = self.find_objects(data) if box is None else box
         if box is None:
             return None
-        s = mount.sensor
         corners = np.array([[box[i, 0], box[j, 1], box[k, 2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
-        uv, z = mount.project(corners)
-        if (z <= 0).any():
-            return 0, 0, s.width, s.height
-        u0 = max(0, int(np.floor(uv[:, 0].min())) - WINDOW_MARGIN)
-        v0 = max(0, int(np.floor(uv[:, 1].min())) - WINDOW_MARGIN)
-        u1 = min(s.width, int(np.ceil(uv[:, 0].max())) + WINDOW_MARGIN)
-        v1 = min(s.height, int(np.ceil(uv[:, 1].max())) + WINDOW_MARGIN)
-        if u1 <= u0 or v1 <= v0:
-            return None
-        return u0, v0, u1 - u0, v1 - v0
+        return window_of(mount, corners)
 
     def capture(self, data: mujoco.MjData, rng: np.random.Generator, rgb: bool = False) -> list[Frame]:
-        """Every camera's picture; the sensor's error drawn from ``rng`` (camera by camera, in order).
-        Without colour, each camera's sensor model runs while the next camera's window rasterizes."""
+        """Every standing camera's picture; the sensor's error drawn from ``rng`` (camera by camera,
+        in order). Without colour, each camera's sensor model runs while the next camera's window
+        rasterizes. With colour, the on-demand cameras' frames too: their colour, no depth
+        (:meth:`look` draws their depth when the estimator asks)."""
+        standing = tuple(m for m in self.mounts if not m.on_demand)
+        self.hold(data)
+        try:
+            return self._capture(data, rng, standing, rgb)
+        finally:
+            self.hold(None)
+
+    def _capture(self, data: mujoco.MjData, rng: np.random.Generator, standing: tuple[CameraMount, ...],
+                 rgb: bool) -> list[Frame]:
         box = self.find_objects(data)
-        windows = [None if box is None else self.find_window(data, mount, box) for mount in self.mounts]
-        colours = [self.rgb(data, mount) if rgb else None for mount in self.mounts]
-        frames: list[Frame | None] = [None] * len(self.mounts)
+        windows = [None if box is None else self.find_window(data, mount, box) for mount in standing]
+        colours = [self.rgb(data, mount) if rgb else None for mount in standing]
+        if rgb:
+            self.hold(data)  # the colour passes updated the scene for themselves
+        frames: list[Frame | None] = [None] * len(standing)
         exact: np.ndarray | None = None  # the last window read, not yet through the sensor model
         last = -1
-        for i, (mount, window) in enumerate(zip(self.mounts, windows)):
+        for i, (mount, window) in enumerate(zip(standing, windows)):
             if window is None:
                 frames[i] = Frame(mount, np.zeros((0, 0), dtype=np.float32), (0, 0), colours[i])
                 continue
             rect = self._draw_depth(data, mount, window)
             if exact is not None:
-                frames[last] = self._sensed(exact, last, windows[last], rng, colours[last])
+                frames[last] = self._sensed(exact, standing[last], windows[last], rng, colours[last])
             exact, last = self._read_depth(rect), i
         if exact is not None:
-            frames[last] = self._sensed(exact, last, windows[last], rng, colours[last])
+            frames[last] = self._sensed(exact, standing[last], windows[last], rng, colours[last])
+        if rgb:
+            self.hold(None)
+            frames += [Frame(m, np.zeros((0, 0), dtype=np.float32), (0, 0), self.rgb(data, m))
+                       for m in self.mounts if m.on_demand]
         return frames  # type: ignore[return-value]
 
-    def _sensed(self, exact: np.ndarray, i: int, window: tuple[int, int, int, int], rng: np.random.Generator,
-                colour: np.ndarray | None) -> Frame:
-        mount = self.mounts[i]
+    def look(self, data: mujoco.MjData, mount: CameraMount, corners: np.ndarray, rng: np.random.Generator,
+             colour: np.ndarray | None = None) -> Frame | None:
+        """``mount``'s picture of the window where ``corners`` (N, 3, world) project, grown by
+        WINDOW_MARGIN (an on-demand camera, asked by the estimator); None if they are not in view."""
+        window = window_of(mount, corners)
+        if window is None:
+            return None
+        exact = self._read_depth(self._draw_depth(data, mount, window))
+        return self._sensed(exact, mount, window, rng, colour)
+
+    def _sensed(self, exact: np.ndarray, mount: CameraMount, window: tuple[int, int, int, int],
+                rng: np.random.Generator, colour: np.ndarray | None) -> Frame:
         return Frame(mount, sensor_depth(exact, mount, rng, window[0]), window[:2], colour)
 
     def close(self) -> None:
@@ -331,6 +378,23 @@ class CameraRig:
             _gl_context(0, 0)
             self.context.free()
             self.context = None
+
+
+def window_of(mount: CameraMount, corners: np.ndarray) -> tuple[int, int, int, int] | None:
+    """(u0, v0, w, h) of the full image where world points ``corners`` (N, 3) project, grown by
+    WINDOW_MARGIN and clipped to the image; the full frame if one is behind the camera; None if
+    none of the window is in the image."""
+    s = mount.sensor
+    uv, z = mount.project(corners)
+    if (z <= 0).any():
+        return 0, 0, s.width, s.height
+    u0 = max(0, int(np.floor(uv[:, 0].min())) - WINDOW_MARGIN)
+    v0 = max(0, int(np.floor(uv[:, 1].min())) - WINDOW_MARGIN)
+    u1 = min(s.width, int(np.ceil(uv[:, 0].max())) + WINDOW_MARGIN)
+    v1 = min(s.height, int(np.ceil(uv[:, 1].max())) + WINDOW_MARGIN)
+    if u1 <= u0 or v1 <= v0:
+        return None
+    return u0, v0, u1 - u0, v1 - v0
 
 
 def _metric_depth(buffer: np.ndarray, model: mujoco.MjModel) -> np.ndarray:

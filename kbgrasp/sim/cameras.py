@@ -1,11 +1,13 @@
 """The robot's depth cameras as data: a named sensor, where each camera is mounted, its calibration.
 
-Two fixed RGB-D cameras modelled on the Intel RealSense D435 (docs/perception.md gives every
-number with its source) stand on the far side of the table, 45 degrees either side of the
-line from the table's far edge to the robot, looking down at the field the knives stand in.
-Two views 90 degrees apart in azimuth see any knife's blade face at 45 degrees or more (one
+Fixed RGB-D cameras modelled on the Intel RealSense D435 (docs/perception.md gives every
+number with its source). Two stand on the far side of the table, 45 degrees either side of the
+line from the table's far edge to the robot, looking down at the field the knives stand in:
+two views 90 degrees apart in azimuth see any knife's blade face at 45 degrees or more (one
 camera alone sees a thin blade edge-on at some yaws); from the far side the arm at ``home``
-(its hand about 0.5 m above the table) is behind what they look at, never in front.
+(its hand about 0.5 m above the table) is behind what they look at, never in front. Two more
+stand on the robot's side, either side of the arm, and are drawn only on demand (one of them,
+over the handle only) when the far pair sees the handle from one side.
 
 Frames: MuJoCo's camera looks along its -z with +x right and +y up; the OpenCV camera frame
 (x right, y down, z forward), in which the intrinsics are written, is MuJoCo's rotated 180
@@ -67,6 +69,9 @@ class CameraMount:
     pos: tuple[float, float, float]
     target: tuple[float, float, float]
     sensor: DepthSensor = D435
+    # Rendered only when the estimator asks for it (the standing cameras saw the handle from one
+    # side), over the handle only; otherwise never drawn (and its sensor draws no noise).
+    on_demand: bool = False
 
     @cached_property
     def axes(self) -> np.ndarray:
@@ -105,10 +110,21 @@ class CameraMount:
 
 # The far side of the table, 45 degrees either side of the x axis, 0.75 m up, looking at the
 # middle of the field (x 0.45-0.95 m, |y| <= 0.45 m): 0.8-1.5 m from any knife point.
+# Then the robot's side: one post either side of the arm at the table's long edges, 0.8 m up,
+# looking across the field (0.75-1.6 m from its points). A knife's two sides are both seen when
+# the cameras' azimuths around it leave no gap of 180 deg; the far pair leaves one toward the
+# robot (a knife lying across the line to the robot shows them one side), and the robot's side
+# closes it. The arm at ``home`` stands in the plane y = 0 (|y| < 0.2 m), so each of these sees
+# its own half of the field and past the middle without the arm in the way; the one whose line
+# to the handle clears the arm's boxes and sees the handle's side most squarely is the one drawn.
 CAMERAS: tuple[CameraMount, ...] = (
     CameraMount("depth_left", pos=(1.30, 0.60, 0.75), target=(0.70, 0.0, 0.05)),
     CameraMount("depth_right", pos=(1.30, -0.60, 0.75), target=(0.70, 0.0, 0.05)),
+    CameraMount("depth_robot_left", pos=(0.10, 0.60, 0.80), target=(0.70, 0.0, 0.05), on_demand=True),
+    CameraMount("depth_robot_right", pos=(0.10, -0.60, 0.80), target=(0.70, 0.0, 0.05), on_demand=True),
 )
+STANDING: tuple[CameraMount, ...] = tuple(m for m in CAMERAS if not m.on_demand)  # drawn for every perception
+ON_DEMAND: tuple[CameraMount, ...] = tuple(m for m in CAMERAS if m.on_demand)  # drawn when the estimator asks
 
 
 def camera(name: str) -> CameraMount:
