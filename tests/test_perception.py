@@ -212,3 +212,97 @@ def test_two_faces_only_when_cameras_on_both_sides_saw_them(monkeypatch):
     diag = {}
     est._thickness(side, top, [], np.zeros(3), diag, plane=None, two_sides=False)
     assert diag["thickness_from"] != "two faces"
+
+
+def _field_points() -> np.ndarray:
+    xs, ys, zs = np.linspace(0.45, 0.95, 11), np.linspace(-0.45, 0.45, 19), (0.01, 0.08, 0.15)
+    return np.array([(x, y, z) for x in xs for y in ys for z in zs])
+
+
+def test_every_camera_sees_the_whole_field_and_the_robot_side_past_the_arm():
+    """Every camera holds the whole field (x 0.45-0.95 m, |y| <= 0.45 m, up to 15 cm) in its image
+    within the sensor's range; the standing pair's lines of sight clear the arm at home
+    everywhere, each robot-side camera's on its own half and 10 cm past the middle, and every
+    field point is clear for one of the two (the estimator asks only for one whose line clears)."""
+    from kbgrasp.perception.known import clear_of_robot
+    from kbgrasp.sim.cameras import ON_DEMAND, STANDING
+
+    field = _field_points()
+    assert len(STANDING) == 2 and len(ON_DEMAND) == 2
+    for mount in CAMERAS:
+        uv, z = mount.project(field)
+        s = mount.sensor
+        assert ((uv[:, 0] >= 0) & (uv[:, 0] < s.width) & (uv[:, 1] >= 0) & (uv[:, 1] < s.height)).all(), mount.name
+        assert ((z > s.min_range) & (z < s.max_range)).all(), mount.name
+    for mount in STANDING:
+        assert all(clear_of_robot(mount.pos, p) for p in field), mount.name
+    clear = {m.name: np.array([clear_of_robot(m.pos, p) for p in field]) for m in ON_DEMAND}
+    for mount in ON_DEMAND:
+        own = np.sign(mount.pos[1]) * field[:, 1] >= -0.10
+        assert clear[mount.name][own].all(), mount.name
+    assert np.logical_or(*clear.values()).all()
+    # The slab test itself: through the arm's upper link, and beside it.
+    assert not clear_of_robot((0.1, 0.6, 0.8), (0.45, -0.45, 0.08))
+    assert clear_of_robot((0.1, 0.6, 0.8), (0.45, 0.45, 0.08))
+
+
+def test_a_handle_seen_from_one_side_is_looked_at_from_the_other():
+    """A rounded (oval) handle lying across the line to the robot: the far pair sees one side of
+    it, the estimator asks for the robot-side camera on the other side (its window over the
+    handle only), and T is within its aim (it came out 8.4 mm thin from one side). The standing
+    cameras' frames, and so their noise draws, are those of a capture without it."""
+    from kbgrasp.perception import perceive_frames
+    from kbgrasp.perception.sweep import family_cases
+
+    n, (_, placement) = 63, list(family_cases())[63]  # train-2/cleaver, yaw 270, at (0.5, -0.35)
+    assert placement.family == "cleaver" and placement.yaw_deg == 270.0
+    scene = build_scene(placement)
+    assert scene.pose.geometry.shape.section in ("oval", "round")
+    seen, frames = perceive_frames(scene, scene.new_data(), np.random.default_rng(n))
+    assert isinstance(seen, Perceived), seen
+    assert seen.diagnostics["other_side"] == "depth_robot_right"
+    assert seen.diagnostics["thickness_from"] == "two faces"
+    error = perception_error(placement, scene.pose.pos, seen)
+    assert abs(error["thickness_mm"]) <= AIMS["thickness_mm"], error
+    third = frames[-1]
+    assert third.mount.name == "depth_robot_right" and 0 < third.depth.size < 0.05 * 1280 * 720
+    alone = capture(scene, scene.new_data(), np.random.default_rng(n))
+    assert len(alone) == 2
+    for a, b in zip(alone, frames[:2]):
+        np.testing.assert_array_equal(a.depth, b.depth)
+    # estimate() given the frames perceive_frames saw takes the same view instead of asking.
+    again = estimate(frames)
+    assert (again.dims, again.center, again.yaw_deg) == (seen.dims, seen.center, seen.yaw_deg)
+
+
+def test_one_scene_update_per_capture_draws_the_same_depth(paper_scene):
+    """Within a capture the depth scene is updated once and only the camera (and the floor's box,
+    centred under it) moves from pass to pass: every camera's depth is that of its own update."""
+    data = paper_scene.new_data()
+    rig = rig_for(paper_scene.model)
+    window = (400, 200, 300, 250)
+    own = [rig.true_depth(data, mount, window) for mount in CAMERAS]
+    rig.hold(data)
+    try:
+        held = [rig.true_depth(data, mount, window) for mount in reversed(CAMERAS)][::-1]
+    finally:
+        rig.hold(None)
+    for a, b in zip(own, held):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_table_draws_no_depth_error():
+    """Pixels on the table's plane draw no error (they never reach the cloud); what stands on it does."""
+    from kbgrasp.perception.render import pixel_rays
+
+    mount = CAMERAS[0]
+    u0, v0, h, w = 500, 500, 40, 60
+    rays = pixel_rays(mount)[v0:v0 + h, u0:u0 + w]
+    table = (-mount.pos[2] / rays[..., 2]).astype(np.float32)  # each ray's depth at z = 0
+    seen = sensor_depth(table, mount, np.random.default_rng(0), u0, v0)
+    ok = seen > 0
+    assert ok.mean() > 0.9
+    np.testing.assert_allclose(seen[ok], np.round(table[ok] / 0.001) * 0.001, atol=1e-6)
+    raised = (table - 0.05 / np.abs(rays[..., 2])).astype(np.float32)  # 5 cm above the table
+    noisy = sensor_depth(raised, mount, np.random.default_rng(0), u0, v0)
+    assert np.sqrt(np.mean((noisy[noisy > 0] - raised[noisy > 0]) ** 2)) > 0.5 * D435.depth_rms(1.0)

@@ -2,8 +2,10 @@
 foam), held to the aims of issue 13 (or the bounds docs/perception.md gives a cause for).
 
 The default suite runs a deterministic sample of the 432 cases of
-:func:`kbgrasp.perception.sweep.family_cases` (every 18th: each family, yaws all round, every
-spot) and of the presets' 324; benchmarks/perception.py --families / --sweep runs them all.
+:func:`kbgrasp.perception.sweep.family_cases` (every 17th: each family, yaws all round, every
+spot) and of the presets' 324 (every 27th); benchmarks/perception.py --families / --sweep runs
+them all. A rounded handle's T is held to its bound like every other quantity: the robot-side
+camera sees the side the far pair does not (it was an expected failure before).
 """
 
 from __future__ import annotations
@@ -40,14 +42,7 @@ def _check(n: int, placement) -> None:
     error = perception_error(placement, scene.pose.pos, perceived)
     assert abs(error["yaw_deg"]) < 90.0, f"handle and tip flipped: {error}"
     for key, bound in BOUNDS.items():
-        if key != "thickness_mm":
-            assert abs(error[key]) <= bound, f"{key}: {error}"
-    shape = getattr(scene.pose.geometry, "shape", None)
-    rounded = shape is not None and shape.section in ("oval", "round")
-    if rounded and abs(error["thickness_mm"]) > BOUNDS["thickness_mm"]:
-        pytest.xfail(f"T of a {shape.section} handle {error['thickness_mm']:+.1f} mm "
-                     f"({perceived.diagnostics.get('thickness_from')}; docs/perception.md)")
-    assert abs(error["thickness_mm"]) <= BOUNDS["thickness_mm"], f"thickness_mm: {error}"
+        assert abs(error[key]) <= bound, f"{key}: {error}"
 
 
 @pytest.mark.parametrize("n,name,placement", FAMILY_SAMPLE,

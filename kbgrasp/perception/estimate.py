@@ -83,13 +83,15 @@ ROUNDED_SHARE = 0.97  # and whose top band spans less of the way to the far rim 
 ROUNDED_SPREAD = 0.00115  # [m] a side seen whose points spread wider across the axis (quartiles) is rounded
 TIP_ZONE = 0.005  # [m] the tip's last points: a front face if they span more than FRONT_FACE in height
 FRONT_FACE = 0.015  # [m]
+TIP_OUTLIERS = 5  # an isolated farthest point: the front-face test again behind the 5th farthest
+OUTLIER_FRONT_FACE = 0.030  # [m] and for a face this tall (chosen on the training knives and families)
 BLADE_ZONE = (0.5, 0.85)  # of L from the butt: the blade's faces that place the plane
 HALF_BLADE = 0.00125  # [m] half a blade's thickness (2.5 mm, the families' middle), when one face is seen
 ENVELOPE_BIN = 0.01  # [m] along the axis: the highest point per bin is the knife's upper outline
 ENVELOPE_PERCENTILE = 75.0  # of the outline: the spine's straight part
 SPINE_OFFSET = 0.0  # [m] added to the outline's level
 SPINE_ABOVE = 0.003  # [m] the spine is the top when it stands this much above the handle's top face
-TIP_DROPPED_PX = 4.0  # [px] lost at the tip (chosen on the training knives of the sweep; thin blades lose more)
+TIP_DROPPED_PX = 4.5  # [px] lost at the tip (chosen on the training knives and families: their least worst |L|; thin blades lose more)
 HANDLE_REACH = 0.035  # [m] across the axis: the handle's far side lies within this (T <= 5 cm, half of it and a margin)
 HANDLE_LOOK_MARGIN = 0.01  # [m] the on-demand view's box past the handle zone's ends and above its top
 MAX_SIDE_ANGLE = 75.0  # [deg] an on-demand camera farther than this from the handle side's normal sees it edge-on
@@ -660,11 +662,28 @@ def estimate(frames: list[Frame], look: Look | None = None) -> Perceived | Perce
     t_tip = float(t.max())
     near_tip = knife[t > t_tip - TIP_ZONE, 2]
     front = float(_pct(near_tip, 98) - _pct(near_tip, 2)) if len(near_tip) >= 5 else 0.0
-    diag["tip_front_m"] = front
+    near_end = t[t > t_tip - BUTT_ZONE]
+    if len(near_tip) < 5 and len(near_end) >= TIP_OUTLIERS:
+        # The farthest point stands alone: a few noisy points of a face seen end-on stick out
+        # past it (a cleaver's nose taken for a point came out a centimetre long). The test
+        # again behind the TIP_OUTLIERS-th farthest point, for a face twice as tall (a pointed
+        # tip's last centimetre spans up to 21 mm there; a cleaver's nose 50 mm or more).
+        t_ref = float(np.partition(near_end, len(near_end) - TIP_OUTLIERS)[len(near_end) - TIP_OUTLIERS])
+        behind = knife[t > t_ref - TIP_ZONE, 2]
+        span = float(_pct(behind, 98) - _pct(behind, 2))
+        front = span if span > OUTLIER_FRONT_FACE else 0.0
+    diag.update(tip_front_m=front, tip_zone_points=int(len(near_tip)))
     if front > FRONT_FACE:
+        # A face, placed as the butt's is: a high percentile of the points near it.
         tip_out = _dropped_width(frames, knife[tip_i], outward=tip_dir)
+        t_face = _pct(near_end, 100.0 - BUTT_PERCENTILE)
+        if handle_low:
+            hi_end = t_face
+        else:
+            lo_end = -t_face
     else:
         tip_out = _dropped_width(frames, knife[tip_i], pixels=TIP_DROPPED_PX)
+    diag.update(tip_out_m=tip_out, tip_camera=int(knife_cam[tip_i]))
     # The butt is a face; where a camera looks at it, its noisiest points stick out along the
     # axis: its end is a low percentile of the points near it, not their extreme.
     if handle_low:

@@ -47,6 +47,7 @@ WINDOW_MARGIN = 16  # [px] around the projected box of what the finding pass saw
 FIND_GROW = 0.03  # [m] that box grown by this (what one camera sees of an object, the other may see more of)
 FIND_HEIGHT = 0.004  # [m] above the table: something stands there
 FIND_MAX_HEIGHT = 0.40  # [m]
+NOISE_FREE_HEIGHT = 0.001  # [m] pixels no higher above the table's plane draw no depth error (sensor_depth)
 BOARD_RESTS = 0.002  # [m] a board whose bottom is no higher lies on the table
 PLANE_REACH_MARGIN = 1.0  # [m] a plane drawn as a box reaches this beyond the farthest point the sensor measures
 PLANE_BOX_HALF = 0.1  # [m] that box's half height (below the plane)
@@ -371,7 +372,7 @@ class CameraRig:
 
     def _sensed(self, exact: np.ndarray, mount: CameraMount, window: tuple[int, int, int, int],
                 rng: np.random.Generator, colour: np.ndarray | None) -> Frame:
-        return Frame(mount, sensor_depth(exact, mount, rng, window[0]), window[:2], colour)
+        return Frame(mount, sensor_depth(exact, mount, rng, window[0], window[1]), window[:2], colour)
 
     def close(self) -> None:
         if self.context is not None:
@@ -408,14 +409,29 @@ def _metric_depth(buffer: np.ndarray, model: mujoco.MjModel) -> np.ndarray:
     return (d_coef / (buffer.astype(np.float64) + c_coef)).astype(np.float32)
 
 
-def sensor_depth(depth: np.ndarray, mount: CameraMount, rng: np.random.Generator, u0: int = 0) -> np.ndarray:
+def sensor_depth(depth: np.ndarray, mount: CameraMount, rng: np.random.Generator, u0: int = 0,
+                 v0: int = 0) -> np.ndarray:
     """The rendered (exact) depth as the stereo sensor would give it; 0 = no depth.
-    ``u0``: the window's first column in the full image (for the left band)."""
+    ``(u0, v0)``: the window's first pixel in the full image (for the left band and the rays).
+
+    The error is drawn only where it can matter: at pixels whose exact point stands more than
+    NOISE_FREE_HEIGHT above the table's plane (a pixel on the table or below it, the floor,
+    never reaches the estimate: the cloud keeps points 3 sigma + 3 mm above the table, 6 sigma
+    or more of such a pixel's height error; most of a window is table, and the draws are most
+    of the model's cost). The pixels next to a depth edge draw their chance to be dropped in turn."""
     s = mount.sensor
     z = np.asarray(depth, dtype=np.float32)  # read only below
-    noisy = rng.standard_normal(z.shape, dtype=np.float32)
-    noisy *= np.asarray(s.depth_rms(z), dtype=np.float32)
-    noisy += z
+    h, w = z.shape
+    rz = ray_heights(mount)[v0:v0 + h, u0:u0 + w]
+    height = z * rz
+    height += np.float32(mount.world_from_camera[2, 3])
+    lifted = np.flatnonzero(height > np.float32(NOISE_FREE_HEIGHT))
+    zl = z.ravel()[lifted]
+    noise = rng.standard_normal(len(lifted), dtype=np.float32)
+    noise *= np.asarray(s.depth_rms(zl), dtype=np.float32)
+    noise += zl
+    noisy = z.copy()
+    noisy.ravel()[lifted] = noise
     noisy /= np.float32(s.depth_unit)
     np.round(noisy, out=noisy)
     noisy *= np.float32(s.depth_unit)
@@ -424,8 +440,9 @@ def sensor_depth(depth: np.ndarray, mount: CameraMount, rng: np.random.Generator
         cols = u0 + np.arange(z.shape[1], dtype=np.float32)[None, :]
         valid &= cols >= s.left_band_px(np.maximum(z, np.float32(1e-6)))
     edge = _depth_edges(z, s.edge_jump)
-    near_edge = _dilate(edge) & ~edge
-    valid &= ~edge & ~(near_edge & (rng.random(z.shape, dtype=np.float32) < s.edge_drop_extra))
+    near_edge = np.flatnonzero(_dilate(edge) & ~edge)
+    valid &= ~edge
+    valid.ravel()[near_edge[rng.random(len(near_edge), dtype=np.float32) < s.edge_drop_extra]] = False
     noisy[~valid] = 0.0
     return noisy
 
