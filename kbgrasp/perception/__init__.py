@@ -51,6 +51,15 @@ def perceive_frames(scene: Scene, data: mujoco.MjData | None = None, rng: np.ran
     data = scene.new_data() if data is None else data
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     rig = rig_for(scene.model)
+    rig.hold(data)  # one scene update for the capture's passes and an on-demand view's
+    try:
+        return _perceive(rig, scene, data, rng, frames, rgb)
+    finally:
+        rig.hold(None)
+
+
+def _perceive(rig: CameraRig, scene: Scene, data: mujoco.MjData, rng: np.random.Generator,
+              frames: list[Frame] | None, rgb: bool) -> tuple[Perceived | PerceptionFailure, list[Frame]]:
     frames = list(capture(scene, data, rng, rgb=rgb) if frames is None else frames)
 
     def look(mount, corners):

@@ -339,7 +339,7 @@ def wide_tops(pts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
         if len(ij) * BOARD_CELL ** 2 < WIDE_TOP ** 2:
             continue
         xy = lo + (ij + 0.5) * BOARD_CELL
-        to_rect, extents = trimesh.bounds.oriented_bounds_2D(xy)
+        to_rect, extents = _oriented_bounds(xy, ij)
         out.append((np.linalg.inv(to_rect), np.asarray(extents) + BOARD_CELL,
                     float(np.median(top[ij[:, 0], ij[:, 1]]))))
     return out
@@ -408,8 +408,25 @@ def _foam_footprint(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     kept = keep[cells[:, 0], cells[:, 1]]
     if kept.sum() < 10:
         return None
-    to_rect, extents = trimesh.bounds.oriented_bounds_2D(xy[kept])
+    to_rect, extents = _oriented_bounds(xy[kept], cells[kept])
     return np.linalg.inv(to_rect), extents
+
+
+def _oriented_bounds(xy: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """trimesh's ``oriented_bounds_2D(xy)`` (the exact minimum-area rectangle) from the points
+    that can lie on its convex hull: a point whose grid cell (``cells``, integer (N, 2)) has
+    all 8 neighbours occupied never does (in any direction some neighbour's points lie
+    strictly farther), so only the points of the region's border cells are handed to qhull,
+    whose cost grows with the points (~1 ms for 2000). The same hull, the same rectangle."""
+    cells = cells - _colmin(cells) + 1
+    occupied = np.zeros(tuple(_colmax(cells) + 2), dtype=bool)
+    occupied[cells[:, 0], cells[:, 1]] = True
+    interior = scipy.ndimage.binary_erosion(occupied, structure=_SQUARE)
+    border = ~interior[cells[:, 0], cells[:, 1]]
+    return trimesh.bounds.oriented_bounds_2D(xy[border])
+
+
+_SQUARE = np.ones((3, 3), dtype=bool)
 
 
 def _width_from_height(height: float) -> float:

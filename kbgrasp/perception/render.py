@@ -52,10 +52,12 @@ BOARD_RESTS = 0.002  # [m] a board whose bottom is no higher lies on the table
 PLANE_REACH_MARGIN = 1.0  # [m] a plane drawn as a box reaches this beyond the farthest point the sensor measures
 PLANE_BOX_HALF = 0.1  # [m] that box's half height (below the plane)
 # The perception context's tessellation of MuJoCo's primitives (the model's: 28 slices, 16
-# stacks, 4 quads a box face side): spheres, capsules and cylinders are only the robot's, whose
-# points are removed inside its boxes grown by 2 cm; 12 slices are within 1.5 mm of a 4.5 cm
-# capsule, inside it. Box faces keep their quads (fewer move a face's depth by a float's rounding).
-PERCEPTION_SLICES, PERCEPTION_STACKS = 12, 6
+# stacks): spheres, capsules and cylinders are only the robot's, whose points are removed
+# inside its boxes grown by 2 cm; 12 slices are within 1.5 mm of a 4.5 cm capsule, inside it
+# (every window's depth the same bit for bit). Box faces keep the model's 4 x 4 quads: one
+# quad a face moves their depth by a float's rounding (5e-7 m), enough to move which pixels
+# draw the sensor's error and so every draw after (a noise realization of its own).
+PERCEPTION_SLICES, PERCEPTION_STACKS, PERCEPTION_QUADS = 12, 6, 4
 
 
 @dataclass(frozen=True)
@@ -117,14 +119,16 @@ class CameraRig:
         self.mounts = mounts
         _gl_context(width, height)
         quality = model.vis.quality
-        saved = quality.offsamples, quality.shadowsize, quality.numslices, quality.numstacks
+        saved = (quality.offsamples, quality.shadowsize, quality.numslices, quality.numstacks,
+                 quality.numquads)
         # Read when the context is made; put back after.
         quality.offsamples, quality.shadowsize = 0, 0
-        quality.numslices, quality.numstacks = PERCEPTION_SLICES, PERCEPTION_STACKS
+        quality.numslices, quality.numstacks, quality.numquads = PERCEPTION_SLICES, PERCEPTION_STACKS, PERCEPTION_QUADS
         try:
             self.context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50.value)
         finally:
-            quality.offsamples, quality.shadowsize, quality.numslices, quality.numstacks = saved
+            (quality.offsamples, quality.shadowsize, quality.numslices, quality.numstacks,
+             quality.numquads) = saved
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
         self.context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
         self.scene = _abstract_scene(model)
@@ -328,11 +332,12 @@ class CameraRig:
         rasterizes. With colour, the on-demand cameras' frames too: their colour, no depth
         (:meth:`look` draws their depth when the estimator asks)."""
         standing = tuple(m for m in self.mounts if not m.on_demand)
+        held = self._held is data  # the caller holds it (kbgrasp.perception.perceive_frames: and the look after)
         self.hold(data)
         try:
             return self._capture(data, rng, standing, rgb)
         finally:
-            self.hold(None)
+            self.hold(data if held else None)
 
     def _capture(self, data: mujoco.MjData, rng: np.random.Generator, standing: tuple[CameraMount, ...],
                  rgb: bool) -> list[Frame]:
@@ -355,9 +360,9 @@ class CameraRig:
         if exact is not None:
             frames[last] = self._sensed(exact, standing[last], windows[last], rng, colours[last])
         if rgb:
-            self.hold(None)
             frames += [Frame(m, np.zeros((0, 0), dtype=np.float32), (0, 0), self.rgb(data, m))
                        for m in self.mounts if m.on_demand]
+            self.hold(data)  # the colour passes updated the scene for themselves
         return frames  # type: ignore[return-value]
 
     def look(self, data: mujoco.MjData, mount: CameraMount, corners: np.ndarray, rng: np.random.Generator,
