@@ -1,9 +1,10 @@
 """Perception: the knife as the robot's depth cameras see it (docs/perception.md).
 
-``perceive(scene, data, rng)`` renders every camera of :data:`kbgrasp.sim.cameras.CAMERAS`
-through the sensor model and estimates the knife's box, centre and yaw from the depth alone;
-it returns :class:`Perceived`, or :class:`PerceptionFailure` with a reason when no knife
-can be made out (a trial then fails at stage ``perception``).
+``perceive(scene, data, rng)`` renders the standing cameras of :data:`kbgrasp.sim.cameras.CAMERAS`
+through the sensor model (and, when the estimator asks for it, one robot-side camera over the
+handle) and estimates the knife's box, centre and yaw from the depth alone; it returns
+:class:`Perceived`, or :class:`PerceptionFailure` with a reason when no knife can be made out
+(a trial then fails at stage ``perception``). ``perceive_frames`` returns the frames too.
 """
 
 from __future__ import annotations

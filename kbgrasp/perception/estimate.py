@@ -22,8 +22,9 @@ pose follow the knife's). Steps (docs/perception.md says why each is what it is)
 7. which end is the handle: the handle's top is T wide, the blade's spine 2-4 mm, so the top
    band of the handle's end zone (each zone's own top) is wider and holds more points;
 8. L: the extent of the knife's points along the axis, each end's dropped outline put back (a
-   point, or a face); T: across the axis at the handle (two sides seen: between them; one: to the
-   top's far rim, or a rounded side mirrored in the blade's plane); W: the top's height above the
+   point, or a face); T: across the axis at the handle (two sides seen: between them, the far
+   one from a robot-side camera asked for when the others saw one side; one: to the top's far
+   rim, or a rounded side mirrored in the blade's plane); W: the top's height above the
    foam (the handle's top face, or the spine's outline where it stands higher) plus the slot's
    depth (the fixture's convention, :func:`kbgrasp.sim.scene.slot_depth`, a known property of the
    foam holder); the box centre halfway between the ends, on the axis, W/2 below the top.

@@ -1,11 +1,13 @@
 """What the cameras deliver: a depth image through the sensor's error model, and colour when asked.
 
-MuJoCo's offscreen renderer (``MUJOCO_GL=egl``) draws each camera of
-:data:`kbgrasp.sim.cameras.CAMERAS`; its depth is metric, the distance to the camera plane
+MuJoCo's offscreen renderer (``MUJOCO_GL=egl``) draws each standing camera of
+:data:`kbgrasp.sim.cameras.CAMERAS` (an on-demand one when the estimator asks: :meth:`CameraRig.look`);
+its depth is metric, the distance to the camera plane
 (the OpenCV z). The sensor model (docs/perception.md gives the numbers and their sources)
 then makes it a stereo camera's depth, all from one seeded generator:
 
-- Gaussian error of RMS ``z^2 s / (f B)`` per pixel, rounded to the 1 mm depth unit;
+- Gaussian error of RMS ``z^2 s / (f B)`` per pixel standing above the table, rounded to the
+  1 mm depth unit;
 - no depth (0) nearer than the minimum range or beyond the maximum;
 - no depth in the left band ``u < f B / z`` (the left imager is the reference);
 - no depth on depth edges (a neighbour more than ``edge_jump`` nearer or farther), and on
