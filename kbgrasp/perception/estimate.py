@@ -236,10 +236,10 @@ def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarra
         ray = np.take(flat_rays(frame.mount), (v + v0) * frame.mount.sensor.width + (u + u0), axis=0).astype(np.float64)
         height = cam_pos[2] + z * ray[:, 2]
         sigma = frame.mount.sensor.depth_rms(z)
-        above = (height > 3.0 * sigma + TABLE_MARGIN) & (height < MAX_OBJECT_Z)
-        clouds.append(cam_pos + z[above, None] * ray[above])
+        above = np.flatnonzero((height > 3.0 * sigma + TABLE_MARGIN) & (height < MAX_OBJECT_Z))
+        clouds.append(cam_pos + z[above, None] * ray[above])  # rows by index (a boolean mask of (N, 3) costs more)
         sigmas.append(sigma[above])
-        cams.append(np.full(int(above.sum()), index, dtype=np.int64))
+        cams.append(np.full(len(above), index, dtype=np.int64))
     if not clouds:
         return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
     pts, sigma, cam = np.concatenate(clouds), np.concatenate(sigmas).astype(np.float64), np.concatenate(cams)
