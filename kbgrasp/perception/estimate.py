@@ -92,7 +92,8 @@ ENVELOPE_BIN = 0.01  # [m] along the axis: the highest point per bin is the knif
 ENVELOPE_PERCENTILE = 75.0  # of the outline: the spine's straight part
 SPINE_OFFSET = 0.0  # [m] added to the outline's level
 SPINE_ABOVE = 0.003  # [m] the spine is the top when it stands this much above the handle's top face
-TIP_DROPPED_PX = 4.5  # [px] lost at the tip (chosen on the training knives and families: their least worst |L|; thin blades lose more)
+# [px] lost at the tip (chosen on the training knives and families: their least worst |L|; thin blades lose more)
+TIP_DROPPED_PX = 4.5
 HANDLE_REACH = 0.035  # [m] across the axis: the handle's far side lies within this (T <= 5 cm, half of it and a margin)
 HANDLE_LOOK_MARGIN = 0.01  # [m] the on-demand view's box past the handle zone's ends and above its top
 MAX_SIDE_ANGLE = 75.0  # [deg] an on-demand camera farther than this from the handle side's normal sees it edge-on
