@@ -104,6 +104,8 @@
     <camera name="overview" quat="0.720164 0.495898 0.275194 0.399647" pos="1.6 -1 0.9"/>
     <camera name="depth_left" quat="0.34615 0.163177 0.393944 0.83568" pos="1.3 0.6 0.75" fovy="58"/>
     <camera name="depth_right" quat="0.83568 0.393944 0.163177 0.34615" pos="1.3 -0.6 0.75" fovy="58"/>
+    <camera name="depth_robot_left" quat="-0.348879 -0.157258 0.379654 0.842269" pos="0.1 0.6 0.8" fovy="58"/>
+    <camera name="depth_robot_right" quat="0.842269 0.379654 -0.157258 -0.348879" pos="0.1 -0.6 0.8" fovy="58"/>
     <light name="top" pos="0.5 0 2" diffuse="0.8 0.8 0.8"/>
     <body name="base" childclass="wam">
       <inertial pos="-0.04 0 0.08" mass="9.97" diaginertia="0.0864 0.1123 0.1728"/>
