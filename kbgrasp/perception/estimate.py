@@ -22,8 +22,9 @@ pose follow the knife's). Steps (docs/perception.md says why each is what it is)
 7. which end is the handle: the handle's top is T wide, the blade's spine 2-4 mm, so the top
    band of the handle's end zone (each zone's own top) is wider and holds more points;
 8. L: the extent of the knife's points along the axis, each end's dropped outline put back (a
-   point, or a face); T: across the axis at the handle (two sides seen: between them; one: to the
-   top's far rim, or a rounded side mirrored in the blade's plane); W: the top's height above the
+   point, or a face); T: across the axis at the handle (two sides seen: between them, the far
+   one from a robot-side camera asked for when the others saw one side; one: to the top's far
+   rim, or a rounded side mirrored in the blade's plane); W: the top's height above the
    foam (the handle's top face, or the spine's outline where it stands higher) plus the slot's
    depth (the fixture's convention, :func:`kbgrasp.sim.scene.slot_depth`, a known property of the
    foam holder); the box centre halfway between the ends, on the axis, W/2 below the top.
@@ -31,6 +32,7 @@ pose follow the knife's). Steps (docs/perception.md says why each is what it is)
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any
@@ -42,8 +44,9 @@ import trimesh
 
 from kbgrasp.knife.dims import MAX_LENGTH_CM, MIN_LENGTH_CM, KnifeDims
 from kbgrasp.knife.geometry import BOLSTER_LENGTH_FRACTION, HANDLE_LENGTH_FRACTION
-from kbgrasp.perception.known import off_robot, on_table
+from kbgrasp.perception.known import clear_of_robot, off_robot, on_table
 from kbgrasp.perception.render import Frame, flat_rays, ray_heights
+from kbgrasp.sim.cameras import ON_DEMAND, CameraMount
 from kbgrasp.sim.scene import Placement, slot_depth
 
 SMOOTH_RADIUS = 2  # [px] the spatial filter's neighbourhood: 5 x 5
@@ -81,13 +84,23 @@ ROUNDED_SHARE = 0.97  # and whose top band spans less of the way to the far rim 
 ROUNDED_SPREAD = 0.00115  # [m] a side seen whose points spread wider across the axis (quartiles) is rounded
 TIP_ZONE = 0.005  # [m] the tip's last points: a front face if they span more than FRONT_FACE in height
 FRONT_FACE = 0.015  # [m]
+TIP_OUTLIERS = 5  # an isolated farthest point: the front-face test again behind the 5th farthest
+OUTLIER_FRONT_FACE = 0.030  # [m] and for a face this tall (chosen on the training knives and families)
 BLADE_ZONE = (0.5, 0.85)  # of L from the butt: the blade's faces that place the plane
 HALF_BLADE = 0.00125  # [m] half a blade's thickness (2.5 mm, the families' middle), when one face is seen
 ENVELOPE_BIN = 0.01  # [m] along the axis: the highest point per bin is the knife's upper outline
 ENVELOPE_PERCENTILE = 75.0  # of the outline: the spine's straight part
 SPINE_OFFSET = 0.0  # [m] added to the outline's level
 SPINE_ABOVE = 0.003  # [m] the spine is the top when it stands this much above the handle's top face
-TIP_DROPPED_PX = 4.0  # [px] lost at the tip (chosen on the training knives of the sweep; thin blades lose more)
+# [px] lost at the tip (chosen on the training knives and families: their least worst |L|; thin blades lose more)
+TIP_DROPPED_PX = 4.5
+HANDLE_REACH = 0.035  # [m] across the axis: the handle's far side lies within this (T <= 5 cm, half of it and a margin)
+HANDLE_LOOK_MARGIN = 0.01  # [m] the on-demand view's box past the handle zone's ends and above its top
+MAX_SIDE_ANGLE = 75.0  # [deg] an on-demand camera farther than this from the handle side's normal sees it edge-on
+
+# Asked of the rig when the standing cameras saw the handle from one side: an on-demand
+# camera's picture of the window where the given world points (the handle's box) project.
+Look = Callable[[CameraMount, np.ndarray], "Frame | None"]
 
 
 @dataclass(frozen=True)
@@ -224,10 +237,10 @@ def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarra
         ray = np.take(flat_rays(frame.mount), (v + v0) * frame.mount.sensor.width + (u + u0), axis=0).astype(np.float64)
         height = cam_pos[2] + z * ray[:, 2]
         sigma = frame.mount.sensor.depth_rms(z)
-        above = (height > 3.0 * sigma + TABLE_MARGIN) & (height < MAX_OBJECT_Z)
-        clouds.append(cam_pos + z[above, None] * ray[above])
+        above = np.flatnonzero((height > 3.0 * sigma + TABLE_MARGIN) & (height < MAX_OBJECT_Z))
+        clouds.append(cam_pos + z[above, None] * ray[above])  # rows by index (a boolean mask of (N, 3) costs more)
         sigmas.append(sigma[above])
-        cams.append(np.full(int(above.sum()), index, dtype=np.int64))
+        cams.append(np.full(len(above), index, dtype=np.int64))
     if not clouds:
         return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
     pts, sigma, cam = np.concatenate(clouds), np.concatenate(sigmas).astype(np.float64), np.concatenate(cams)
@@ -328,7 +341,7 @@ def wide_tops(pts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
         if len(ij) * BOARD_CELL ** 2 < WIDE_TOP ** 2:
             continue
         xy = lo + (ij + 0.5) * BOARD_CELL
-        to_rect, extents = trimesh.bounds.oriented_bounds_2D(xy)
+        to_rect, extents = _oriented_bounds(xy, ij)
         out.append((np.linalg.inv(to_rect), np.asarray(extents) + BOARD_CELL,
                     float(np.median(top[ij[:, 0], ij[:, 1]]))))
     return out
@@ -397,8 +410,25 @@ def _foam_footprint(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     kept = keep[cells[:, 0], cells[:, 1]]
     if kept.sum() < 10:
         return None
-    to_rect, extents = trimesh.bounds.oriented_bounds_2D(xy[kept])
+    to_rect, extents = _oriented_bounds(xy[kept], cells[kept])
     return np.linalg.inv(to_rect), extents
+
+
+def _oriented_bounds(xy: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """trimesh's ``oriented_bounds_2D(xy)`` (the exact minimum-area rectangle) from the points
+    that can lie on its convex hull: a point whose grid cell (``cells``, integer (N, 2)) has
+    all 8 neighbours occupied never does (in any direction some neighbour's points lie
+    strictly farther), so only the points of the region's border cells are handed to qhull,
+    whose cost grows with the points (~1 ms for 2000). The same hull, the same rectangle."""
+    cells = cells - _colmin(cells) + 1
+    occupied = np.zeros(tuple(_colmax(cells) + 2), dtype=bool)
+    occupied[cells[:, 0], cells[:, 1]] = True
+    interior = scipy.ndimage.binary_erosion(occupied, structure=_SQUARE)
+    border = ~interior[cells[:, 0], cells[:, 1]]
+    return trimesh.bounds.oriented_bounds_2D(xy[border])
+
+
+_SQUARE = np.ones((3, 3), dtype=bool)
 
 
 def _width_from_height(height: float) -> float:
@@ -481,8 +511,46 @@ def _thickness(side: np.ndarray, top: np.ndarray, frames: list[Frame], at: np.nd
     return from_top
 
 
-def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
-    """The knife in ``frames`` (see the module's steps), or why none could be made out."""
+def _other_side_view(look: Look, seen_from: set[int], origin: np.ndarray, axis: np.ndarray, normal: np.ndarray,
+                     handle_centre: np.ndarray, along: tuple[float, float], z: tuple[float, float],
+                     diag: dict[str, Any]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The points (and their depth RMS) an on-demand camera on the handle's unseen side sees of
+    the handle's box (``along`` the axis from ``origin``, HANDLE_REACH across it, ``z`` high):
+    of the cameras on that side whose line to the handle clears the robot's boxes, the one
+    nearest the side's normal (within MAX_SIDE_ANGLE); None if there is none or it sees nothing."""
+    best, best_angle = None, MAX_SIDE_ANGLE
+    for mount in ON_DEMAND:
+        pos = np.asarray(mount.pos)
+        side = int(np.sign((pos[:2] - origin) @ normal))
+        if side in seen_from or side == 0:
+            continue
+        d = pos[:2] - handle_centre[:2]
+        angle = float(np.degrees(np.arccos(min(1.0, abs(d @ normal) / np.linalg.norm(d)))))
+        if angle < best_angle and clear_of_robot(pos, handle_centre):
+            best, best_angle = mount, angle
+    if best is None:
+        diag["other_side"] = "none on that side in sight"
+        return None
+    corners = np.array([[*(origin + a * axis + c * normal), h] for a in along for c in (-HANDLE_REACH, HANDLE_REACH)
+                        for h in z])
+    frame = look(best, corners)
+    diag["other_side"] = best.name
+    if frame is None or frame.depth.size == 0:
+        return None
+    pts, sigma, _ = scene_points([frame])
+    return pts, sigma
+
+
+def estimate(frames: list[Frame], look: Look | None = None) -> Perceived | PerceptionFailure:
+    """The knife in ``frames`` (see the module's steps), or why none could be made out.
+    ``look``: asked for an on-demand camera's view of the handle when the cameras of ``frames``
+    saw it from one side only (its points then give T from both sides). An on-demand camera's
+    frame with depth in ``frames`` (what :func:`kbgrasp.perception.perceive_frames` returns) is
+    that view, taken instead of asking; the others come only from the standing cameras."""
+    given = {f.mount.name: f for f in frames if f.mount.on_demand and f.depth.size}
+    frames = [f for f in frames if not f.mount.on_demand]
+    if given:
+        look = lambda mount, corners: given.get(mount.name)  # noqa: E731 - the view already taken
     pts, sigma, cam = scene_points(frames)
     diag: dict[str, Any] = {"points_above_table": int(len(pts))}
     if len(pts) < MIN_POINTS:
@@ -613,11 +681,28 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     t_tip = float(t.max())
     near_tip = knife[t > t_tip - TIP_ZONE, 2]
     front = float(_pct(near_tip, 98) - _pct(near_tip, 2)) if len(near_tip) >= 5 else 0.0
-    diag["tip_front_m"] = front
+    near_end = t[t > t_tip - BUTT_ZONE]
+    if len(near_tip) < 5 and len(near_end) >= TIP_OUTLIERS:
+        # The farthest point stands alone: a few noisy points of a face seen end-on stick out
+        # past it (a cleaver's nose taken for a point came out a centimetre long). The test
+        # again behind the TIP_OUTLIERS-th farthest point, for a face twice as tall (a pointed
+        # tip's last centimetre spans up to 21 mm there; a cleaver's nose 50 mm or more).
+        t_ref = float(np.partition(near_end, len(near_end) - TIP_OUTLIERS)[len(near_end) - TIP_OUTLIERS])
+        behind = knife[t > t_ref - TIP_ZONE, 2]
+        span = float(_pct(behind, 98) - _pct(behind, 2))
+        front = span if span > OUTLIER_FRONT_FACE else 0.0
+    diag.update(tip_front_m=front, tip_zone_points=int(len(near_tip)))
     if front > FRONT_FACE:
+        # A face, placed as the butt's is: a high percentile of the points near it.
         tip_out = _dropped_width(frames, knife[tip_i], outward=tip_dir)
+        t_face = _pct(near_end, 100.0 - BUTT_PERCENTILE)
+        if handle_low:
+            hi_end = t_face
+        else:
+            lo_end = -t_face
     else:
         tip_out = _dropped_width(frames, knife[tip_i], pixels=TIP_DROPPED_PX)
+    diag.update(tip_out_m=tip_out, tip_camera=int(knife_cam[tip_i]))
     # The butt is a face; where a camera looks at it, its noisiest points stick out along the
     # axis: its end is a low percentile of the points near it, not their extreme.
     if handle_low:
@@ -659,9 +744,36 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     # Both sides of the handle are seen only by cameras on both sides of the knife (one camera's
     # view of a rounded handle spans its near side and, past the top, a shoulder of the far one).
     side_cams = np.unique(knife_cam[handle_zone & ~band])
-    two_sides = len({int(cam_side[k]) for k in side_cams}) == 2
-    thickness = _thickness(across[handle_zone & ~band], across[handle_zone & band], frames,
-                           _colmean(knife[handle_zone]), diag, plane, two_sides)
+    seen_sides = {int(cam_side[k]) for k in side_cams}
+    two_sides = len(seen_sides) == 2
+    side_across = across[handle_zone & ~band]
+    handle_centre = _colmean(knife[handle_zone])
+    extra_points = np.zeros((0, 3))
+    if not two_sides and look is not None:
+        # The far side from an on-demand camera on it (drawn over the handle only).
+        zone_start = lo_end if handle_low else hi_end - HANDLE_FRACTION * length
+        zone_end = lo_end + HANDLE_FRACTION * length if handle_low else hi_end
+        seen_from = seen_sides or {int(cam_side[k]) for k in np.unique(knife_cam[handle_zone])}
+        extra = _other_side_view(look, seen_from, origin, axis, normal, handle_centre,
+                                 (zone_start - HANDLE_LOOK_MARGIN, zone_end + HANDLE_LOOK_MARGIN),
+                                 (foam_z, z_top + HANDLE_LOOK_MARGIN), diag)
+        if extra is not None:
+            p3, s3 = extra
+            local3 = (p3[:, :2] - rect[:2, 2]) @ rect[:2, :2]
+            foam3 = _all_cols(np.abs(local3) <= 0.5 * extents + 0.004) & (p3[:, 2] < foam_z + FOAM_MARGIN + 2.0 * s3)
+            along3 = (p3[:, :2] - origin) @ axis
+            across3 = (p3[:, :2] - origin) @ normal
+            from_butt3 = (along3 - lo_end) if handle_low else (hi_end - along3)
+            keep3 = (~foam3 & (from_butt3 > BUTT_CLEARANCE) & (from_butt3 < HANDLE_FRACTION * length)
+                     & (np.abs(across3) < HANDLE_REACH) & (p3[:, 2] < z_top + HANDLE_LOOK_MARGIN))
+            side3 = keep3 & (p3[:, 2] <= z_top - TOP_BAND)
+            diag["other_side_points"] = int(side3.sum())
+            if side3.sum() >= MIN_FACE_POINTS:
+                side_across = np.concatenate([side_across, across3[side3]])
+                extra_points = p3[keep3]
+                two_sides = True
+    thickness = _thickness(side_across, across[handle_zone & band], frames,
+                           handle_centre, diag, plane, two_sides)
 
     # W: the knife's top above the foam (+ the slot's depth). The top is the handle's top
     # face (dense, seen from above: z_top) unless the spine stands higher (a cleaver's or a
@@ -695,4 +807,5 @@ def estimate(frames: list[Frame]) -> Perceived | PerceptionFailure:
     c, s = np.cos(np.radians(yaw)), np.sin(np.radians(yaw))
     x = centre[0] + c * heel_x
     y = centre[1] + s * heel_x
-    return Perceived(dims, centre, yaw, float(x), float(y), knife, diag)
+    points = np.concatenate([knife, extra_points]) if len(extra_points) else knife
+    return Perceived(dims, centre, yaw, float(x), float(y), points, diag)
