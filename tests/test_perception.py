@@ -306,3 +306,19 @@ def test_the_table_draws_no_depth_error():
     raised = (table - 0.05 / np.abs(rays[..., 2])).astype(np.float32)  # 5 cm above the table
     noisy = sensor_depth(raised, mount, np.random.default_rng(0), u0, v0)
     assert np.sqrt(np.mean((noisy[noisy > 0] - raised[noisy > 0]) ** 2)) > 0.5 * D435.depth_rms(1.0)
+
+
+def test_the_filter_at_some_pixels_is_the_whole_images_filter_there():
+    """``_smooth_at`` (the neighbours gathered at once) gives the whole image's filter
+    (``smooth_depth``, a loop over the offsets) at every valid pixel, to the bit: it could
+    differ by the order of its additions."""
+    from kbgrasp.perception.estimate import _smooth_at, smooth_depth
+
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        h, w = (int(n) for n in rng.integers(20, 200, 2))
+        depth = (1.0 + 0.05 * rng.standard_normal((h, w))).astype(np.float32)
+        depth[rng.random((h, w)) < 0.2] = 0.0  # invalid pixels
+        depth[rng.random((h, w)) < 0.1] += 0.02  # another surface, past the jump
+        v, u = np.nonzero(depth > 0)
+        assert np.array_equal(_smooth_at(depth, v, u), smooth_depth(depth)[v, u])

@@ -179,28 +179,20 @@ def smooth_depth(depth: np.ndarray, radius: int = SMOOTH_RADIUS, jump: float = S
 
 def _smooth_at(depth: np.ndarray, v: np.ndarray, u: np.ndarray, radius: int = SMOOTH_RADIUS,
                jump: float = SMOOTH_JUMP) -> np.ndarray:
-    """:func:`smooth_depth` at the valid pixels (v, u) only, as a vector (the same values)."""
+    """:func:`smooth_depth` at the valid pixels (v, u) only, as a vector (the same values: the
+    neighbours gathered at once, one row an offset in the loop's order, and summed row by row,
+    which is the loop's order of additions)."""
     h, w = depth.shape
     depth = depth.astype(np.float32, copy=False)
     flat = np.pad(depth, radius).ravel()
     stride = w + 2 * radius
     centre = (v + radius) * stride + (u + radius)
-    own = flat[centre]
-    total = np.zeros(len(own), dtype=np.float32)
-    count = np.zeros(len(own), dtype=np.float32)
-    diff = np.empty(len(own), dtype=np.float32)
-    near = np.empty(len(own), dtype=np.float32)
-    jump32 = np.float32(jump)
-    for dv in range(-radius, radius + 1):
-        for du in range(-radius, radius + 1):
-            other = flat[centre + (dv * stride + du)]
-            np.subtract(other, own, out=diff)
-            np.abs(diff, out=diff)
-            np.less(diff, jump32, out=near, casting="unsafe")  # an invalid neighbour (0) is never near
-            other *= near
-            total += other
-            count += near
-    return total / np.maximum(count, np.float32(1.0))
+    offsets = np.array([dv * stride + du for dv in range(-radius, radius + 1) for du in range(-radius, radius + 1)])
+    others = flat[offsets[:, None] + centre[None, :]]
+    # An invalid neighbour (0) is never within ``jump`` of a valid depth, so it is never near.
+    near = (np.abs(others - flat[centre]) < np.float32(jump)).astype(np.float32)
+    others *= near
+    return np.add.reduce(others, axis=0) / np.maximum(np.add.reduce(near, axis=0), np.float32(1.0))
 
 
 def scene_points(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
