@@ -125,6 +125,7 @@ def cost(write: bool = False) -> int:
     from kbgrasp.sim.trial import run_trial
     from kbgrasp.tasks import Task
 
+    load_start = os.getloadavg()[0]
     bare = bare_arm_steps_per_second()
     trial_times, seeing_times = [], []
     # The first scene pays for the GL context and the robot model (once per process); not counted.
@@ -148,8 +149,8 @@ def cost(write: bool = False) -> int:
     if write:
         write_block("cost", "Cost, measured by `LP_NUM_THREADS=1 python benchmarks/perception.py --cost --write` "
                     "(scripted trials of both tasks on three knives at four yaws, and each scene's capture + "
-                    "estimate, in one process; the shared 2-core machine was loaded by other jobs, so the "
-                    "ratio, not the seconds, is the figure):\n\n" + "\n".join(f"- {line}" for line in lines))
+                    "estimate, in one process; the ratio, not the seconds, is the figure: the machine's 1-minute "
+                    f"load was {load_start:.1f} at the start and {os.getloadavg()[0]:.1f} at the end):\n\n" + "\n".join(f"- {line}" for line in lines))
     return 0
 
 
