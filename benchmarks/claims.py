@@ -340,8 +340,6 @@ def run_all(args) -> int:  # noqa: C901 (a scheduler, read top to bottom)
         raise
     finally:
         spent = cost.done()
-        spent["bare_arm_step_equivalents_mean_yardstick"] = spent["wall_s"] * sum(
-            spent["bare_arm_steps_per_s_before_after"]) / 2
         busy = sum(r["wall_s"] for r in record.values())
         log_cost(args.out, "all", {**spent, "workers": args.workers, "steps": record,
                                    "idle_core_s": max(0.0, args.workers * spent["wall_s"] - busy)})
@@ -367,6 +365,7 @@ def cost_breakdown(out: Path) -> str:
     total = total_low = wall = cpu_total = 0.0
     for r in runs:
         mean = sum(r["bare_arm_steps_per_s_before_after"]) / 2
+        run_cpu = 0.0
         for name, st in r["steps"].items():
             share = st["wall_s"] / r["workers"] * mean
             on_cpu = (st.get("cpu_s") or 0.0) / r["workers"] * mean
@@ -375,19 +374,20 @@ def cost_breakdown(out: Path) -> str:
             acc[0] += share
             acc[1] += st.get("trials_simulated") or 0
             acc[2] += on_cpu
-            cpu_total += on_cpu
+            run_cpu += on_cpu
             cpu = f"{st['cpu_s']:.0f}" if st.get("cpu_s") is not None else "-"
             lines.append(f"| {name} | {st['wall_s']:.0f} | {cpu} | {st.get('trials_simulated') or 0} | {share:.3g} | "
                          f"{on_cpu:.3g} |")
         idle = r["idle_core_s"] / r["workers"] * mean
         by_study.setdefault("idle cores", [0.0, 0.0, 0.0])[0] += idle
         lines.append(f"| (cores idle: {r['idle_core_s']:.0f} core-s) | | | | {idle:.3g} | |")
+        cpu_total += run_cpu
         total += r["bare_arm_step_equivalents_mean_yardstick"]
         total_low += r["bare_arm_step_equivalents"]
         wall += r["wall_s"]
         sticks = " / ".join(f"{v:,.0f}" for v in r["bare_arm_steps_per_s_before_after"])
         lines.append(f"| **run: {r['wall_s']:.0f} s wall, bare arm at start / end {sticks} steps/s** | | | | "
-                     f"**{r['bare_arm_step_equivalents_mean_yardstick']:.3g}** | **{cpu_total:.3g}** |")
+                     f"**{r['bare_arm_step_equivalents_mean_yardstick']:.3g}** | **{run_cpu:.3g}** |")
     study = "; ".join(f"{k} {v[0]:.2g}" + (f" ({v[1]:.0f} trials; {v[2]:.2g} of CPU)" if k != "idle cores" else "")
                       for k, v in by_study.items())
     return ("\n".join(lines) + f"\n\nBy study (share of the wall at the mean yardstick): {study}.\n**Total: {total:.3g} "
@@ -585,7 +585,7 @@ def main(argv=None) -> int:  # noqa: C901 (one script, read top to bottom)
                   f"{spent['bare_arm_step_equivalents']:.3g} bare-arm-step equivalents; {cache.stats.executed} trials "
                   f"simulated, {cache.stats.reused} reused (machine shared)", flush=True)
     if args.child:  # done: the scheduler reads this (and skips the step when it is run again)
-        marker = {"step": args.child, "argv": [a for a in (argv if argv is not None else sys.argv[1:])][:-2],
+        marker = {"step": args.child, "argv": list(argv if argv is not None else sys.argv[1:])[:-2],
                   "fingerprint": cache.fingerprint, "cpu_s": time.process_time(),
                   "trials_simulated": cache.stats.executed + getattr(args, "attempts_run", 0),
                   "collection_attempts": getattr(args, "attempts_run", 0), "trials_reused": cache.stats.reused}

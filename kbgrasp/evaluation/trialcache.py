@@ -264,5 +264,7 @@ class Cost:
         wall = time.perf_counter() - self.started
         after = bare_arm_steps_per_second()
         bare = min(self.bare_arm_steps_per_s, after)
+        # At the lower of the two yardsticks, and at their mean (as the demo costs itself).
         return {"wall_s": wall, "bare_arm_steps_per_s": bare, "bare_arm_steps_per_s_before_after":
-                [self.bare_arm_steps_per_s, after], "bare_arm_step_equivalents": wall * bare}
+                [self.bare_arm_steps_per_s, after], "bare_arm_step_equivalents": wall * bare,
+                "bare_arm_step_equivalents_mean_yardstick": wall * (self.bare_arm_steps_per_s + after) / 2}

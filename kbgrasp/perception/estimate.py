@@ -406,6 +406,13 @@ def _foam_footprint(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     return np.linalg.inv(to_rect), extents
 
 
+def _in_foam(points: np.ndarray, sigma: np.ndarray, rect: np.ndarray, extents: np.ndarray, foam_z: float) -> np.ndarray:
+    """(N,) True for the points over the foam's top (its rectangle ``rect``, ``extents``, grown
+    by 4 mm) and below its top + FOAM_MARGIN (+ 2 sigma): the foam, or the blade in its slot."""
+    local = (points[:, :2] - rect[:2, 2]) @ rect[:2, :2]
+    return _all_cols(np.abs(local) <= 0.5 * extents + 0.004) & (points[:, 2] < foam_z + FOAM_MARGIN + 2.0 * sigma)
+
+
 def _oriented_bounds(xy: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """trimesh's ``oriented_bounds_2D(xy)`` (the exact minimum-area rectangle) from the points
     that can lie on its convex hull: a point whose grid cell (``cells``, integer (N, 2)) has
@@ -587,9 +594,7 @@ def estimate(frames: list[Frame], look: Look | None = None) -> Perceived | Perce
     if footprint is None:
         return PerceptionFailure("no foam block under the object (no level top face found)", diag)
     rect, extents = footprint
-    local = (obj[:, :2] - rect[:2, 2]) @ rect[:2, :2]
-    over_foam = _all_cols(np.abs(local) <= 0.5 * extents + 0.004)
-    knife_mask = ~(over_foam & (obj[:, 2] < foam_z + FOAM_MARGIN + 2.0 * obj_sigma))
+    knife_mask = ~_in_foam(obj, obj_sigma, rect, extents, foam_z)
     knife, knife_cam = obj[knife_mask], obj_cam[knife_mask]
     diag["foam_extents"] = tuple(float(e) for e in extents)
     diag["knife_points"] = int(len(knife))
@@ -751,8 +756,7 @@ def estimate(frames: list[Frame], look: Look | None = None) -> Perceived | Perce
                                  (foam_z, z_top + HANDLE_LOOK_MARGIN), diag)
         if extra is not None:
             p3, s3 = extra
-            local3 = (p3[:, :2] - rect[:2, 2]) @ rect[:2, :2]
-            foam3 = _all_cols(np.abs(local3) <= 0.5 * extents + 0.004) & (p3[:, 2] < foam_z + FOAM_MARGIN + 2.0 * s3)
+            foam3 = _in_foam(p3, s3, rect, extents, foam_z)
             along3 = (p3[:, :2] - origin) @ axis
             across3 = (p3[:, :2] - origin) @ normal
             from_butt3 = (along3 - lo_end) if handle_low else (hi_end - along3)

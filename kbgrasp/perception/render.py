@@ -119,6 +119,7 @@ class CameraRig:
             raise ValueError(f"the model's offscreen buffer is smaller than {width}x{height}")
         self.model = model
         self.mounts = mounts
+        self.standing = tuple(m for m in mounts if not m.on_demand)  # drawn for every perception
         _gl_context(width, height)
         quality = model.vis.quality
         saved = (quality.offsamples, quality.shadowsize, quality.numslices, quality.numstacks,
@@ -205,7 +206,7 @@ class CameraRig:
         the knife and the table stand still); None: update it at every pass again."""
         self._held = None
         if data is not None:
-            self._update(data, next(m for m in self.mounts if not m.on_demand), depth=True)
+            self._update(data, self.standing[0], depth=True)
             self._held = data
 
     def _planes_as_boxes(self, mount: CameraMount) -> None:
@@ -305,7 +306,7 @@ class CameraRig:
     def find_objects(self, data: mujoco.MjData) -> np.ndarray | None:
         """(2, 3) world box of what stands on the table (off the robot), from one pass at
         1/COARSE resolution of each standing camera in turn until one sees something; None if none does."""
-        for mount in (m for m in self.mounts if not m.on_demand):
+        for mount in self.standing:
             coarse = self.true_depth(data, mount, scale=COARSE)
             rays = coarse_rays(mount)[:coarse.shape[0], :coarse.shape[1]]
             pos = mount.world_from_camera[:3, 3]
@@ -333,16 +334,15 @@ class CameraRig:
         in order). Without colour, each camera's sensor model runs while the next camera's window
         rasterizes. With colour, the on-demand cameras' frames too: their colour, no depth
         (:meth:`look` draws their depth when the estimator asks)."""
-        standing = tuple(m for m in self.mounts if not m.on_demand)
         held = self._held is data  # the caller holds it (kbgrasp.perception.perceive_frames: and the look after)
         self.hold(data)
         try:
-            return self._capture(data, rng, standing, rgb)
+            return self._capture(data, rng, rgb)
         finally:
             self.hold(data if held else None)
 
-    def _capture(self, data: mujoco.MjData, rng: np.random.Generator, standing: tuple[CameraMount, ...],
-                 rgb: bool) -> list[Frame]:
+    def _capture(self, data: mujoco.MjData, rng: np.random.Generator, rgb: bool) -> list[Frame]:
+        standing = self.standing
         box = self.find_objects(data)
         windows = [None if box is None else self.find_window(data, mount, box) for mount in standing]
         colours = [self.rgb(data, mount) if rgb else None for mount in standing]
