@@ -196,6 +196,27 @@ def test_a_rebound_rig_draws_what_a_fresh_one_draws(paper_scene):
         fresh.close()
 
 
+def test_a_rig_makes_every_cameras_ray_tables_when_it_is_made(paper_scene, monkeypatch):
+    """The ray tables (~50 ms a camera) are made once per process with the rig, the on-demand
+    cameras' too: no trial's perception pays for them (the first robot-side view did)."""
+    from kbgrasp.perception import render
+
+    monkeypatch.setattr(render, "_RAYS", {})
+    rig = render.CameraRig(paper_scene.model)
+    try:
+        def recompute(mount):
+            raise AssertionError(f"{mount.name}'s rays computed after the rig was made")
+
+        monkeypatch.setattr(render, "pixel_rays", recompute)
+        for mount in CAMERAS:
+            assert render.ray_heights(mount).shape == (mount.sensor.height, mount.sensor.width)
+            if not mount.on_demand:
+                render.coarse_rays(mount)
+        assert any(m.on_demand for m in CAMERAS)
+    finally:
+        rig.close()
+
+
 def test_two_faces_only_when_cameras_on_both_sides_saw_them(monkeypatch):
     """A rounded handle seen by cameras on one side only: its points straddle the axis through
     the top (the near side and a far shoulder), which is not two side faces."""

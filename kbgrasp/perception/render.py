@@ -142,6 +142,10 @@ class CameraRig:
         self._board = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, BOARD_GEOM)
         self._held: mujoco.MjData | None = None  # the data whose depth scene stands (one capture's passes)
         self._planes: list[tuple[int, np.ndarray, np.ndarray, bool]] = []
+        for mount in mounts:  # every camera's ray tables once per process, with the context (~50 ms a camera)
+            ray_heights(mount)
+            if not mount.on_demand:
+                coarse_rays(mount)
 
     def rebind(self, model: mujoco.MjModel) -> bool:
         """Draw ``model`` from now on with this rig's GL resources, if it has the same kinds
