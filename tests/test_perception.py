@@ -343,3 +343,46 @@ def test_the_filter_at_some_pixels_is_the_whole_images_filter_there():
         depth[rng.random((h, w)) < 0.1] += 0.02  # another surface, past the jump
         v, u = np.nonzero(depth > 0)
         assert np.array_equal(_smooth_at(depth, v, u), smooth_depth(depth)[v, u])
+
+
+def _bar(x0: float, x1: float, y: float, top: float, step: float = 0.002) -> np.ndarray:
+    """Points of a thin bar along x from x0 to x1 at y, its top at ``top`` (a knife's part)."""
+    xs = np.arange(x0, x1, step)
+    zs = np.arange(top - 0.01, top + 1e-9, step)
+    return np.array([(x, y, z) for x in xs for z in zs])
+
+
+def test_a_handle_cut_off_by_a_gap_is_joined_and_a_piece_beside_is_not():
+    """The knife's object gets the narrow pieces that continue its top's line past an end (a
+    handle the depth's gap cut off), never one beside it, one far past its end or one turned."""
+    from kbgrasp.perception.estimate import _pieces_on_its_line
+
+    parts = {0: _bar(0.0, 0.20, 0.0, 0.06),          # the blade (and its foam): the object
+             1: _bar(0.215, 0.32, 0.0, 0.055),       # the handle, 15 mm past the blade's end
+             2: _bar(0.05, 0.15, 0.05, 0.06),        # beside the blade, 5 cm off its line
+             3: _bar(0.27, 0.37, 0.0, 0.06)}         # on its line, 7 cm past its end
+    turned = _bar(0.0, 0.10, 0.0, 0.06)
+    angle = np.radians(30.0)
+    turned[:, :2] = turned[:, :2] @ np.array([[np.cos(angle), np.sin(angle)], [-np.sin(angle), np.cos(angle)]])
+    parts[4] = turned + (0.21, 0.0, 0.0)             # at the end, but 30 deg off the line
+    pts = np.concatenate(list(parts.values()))
+    labels = np.concatenate([np.full(len(p), k) for k, p in parts.items()])
+    narrow = {}
+    for k in parts:
+        xy = pts[labels == k, :2]
+        centre = xy.mean(axis=0)
+        narrow[k] = (centre, np.linalg.svd(xy - centre)[2][0], float(pts[labels == k, 2].max()))
+    assert _pieces_on_its_line(pts, labels, 0, narrow) == [1]
+
+
+def test_a_knife_split_by_a_gap_in_its_points_is_made_out_whole():
+    """train-3 at yaw 190 at (0.5, 0.35), noise seed 5: a gap in the depth at the bolster cuts
+    the handle off the blade's cluster; without the join the blade and foam alone were taken
+    (L 122 mm short, T 16 mm short)."""
+    placement = Placement(PRESETS["train-3"], 190.0, 0.5, 0.35)
+    scene = build_scene(placement)
+    seen = perceive(scene, scene.new_data(), np.random.default_rng(5))
+    assert isinstance(seen, Perceived), seen
+    assert seen.diagnostics.get("pieces_joined", 0) >= 1
+    err = perception_error(placement, scene.pose.pos, seen)
+    assert all(abs(err[k]) <= BOUNDS[k] for k in AIMS), err

@@ -12,7 +12,8 @@ pose follow the knife's). Steps (docs/perception.md says why each is what it is)
 3. boards removed: a box lying on the table whose level top holds a 5 cm disk (a height map's
    morphological opening; no knife's top is that wide, the foam's is split by the blade);
 4. the points split into connected clusters (5 mm voxels, neighbours linked, scipy.ndimage); the
-   object is the largest cluster whose top band is narrow (a knife's top is at most T wide);
+   object is the largest cluster whose top band is narrow (a knife's top is at most T wide),
+   with the narrow pieces that continue its top's line (a handle a gap in the depth cut off);
 5. the foam's top is the lowest dense level of that cluster (a z histogram); its footprint the
    cells of that level that survive a morphological opening (the handle's sides crossing the
    level are thin lines, the foam's top is 8 cm wide), boxed by trimesh's oriented bounds;
@@ -58,6 +59,10 @@ CLUSTER_CELL = 0.005  # [m] voxel of the clustering (neighbouring voxels link: p
 MAX_TOP_WIDTH = 0.06  # [m] a knife's top band is no wider (T <= 5 cm); the field world's board is 8 cm
 MIN_POINTS = 60  # an object seen by fewer points is not one
 MIN_TOP_Z = 0.03  # [m] the knife's cluster must reach this high
+PIECE_LEVEL = 0.02  # [m] a piece cut off the knife (its handle) has its top this near the knife's
+PIECE_TURN = 10.0  # [deg] its top band runs along the knife's top within this
+PIECE_ACROSS = 0.02  # [m] its points lie this near the knife's top line (T <= 5 cm: half of it, less a margin)
+PIECE_GAP = 0.04  # [m] and start at most this far past the knife's end
 LEVEL_BIN = 0.002  # [m] z histogram bin for the foam's top
 FOAM_CELL = 0.004  # [m] footprint raster cell
 FOAM_OPENING = 2  # cells: the opening's iterations (removes lines up to ~2 x 2 cells wide)
@@ -372,6 +377,31 @@ def _clusters(pts: np.ndarray) -> tuple[int, np.ndarray]:
     return n, labels[cells[:, 0], cells[:, 1], cells[:, 2]] - 1
 
 
+def _pieces_on_its_line(pts: np.ndarray, labels: np.ndarray, best: int,
+                        narrow: dict[int, tuple[np.ndarray, np.ndarray, float]]) -> list[int]:
+    """The narrow-topped clusters that continue the object ``best`` along its top's line: a
+    handle cut off from the blade by a gap in its points wider than the clustering links (the
+    depth dropped at the bolster's edges). A piece is joined when its top stands within
+    PIECE_LEVEL of the object's, its top band runs within PIECE_TURN of the object's line, its
+    points lie within PIECE_ACROSS of that line, and its nearest point lies past the object's
+    end by at most PIECE_GAP (a board's remnant or another knife lies beside it, not on it)."""
+    centre, axis, top = narrow[best]
+    normal = np.array([-axis[1], axis[0]])
+    along = (pts[labels == best, :2] - centre) @ axis
+    lo, hi = float(along.min()), float(along.max())
+    joined = []
+    for label, (_, a, t) in narrow.items():
+        if label == best or abs(t - top) > PIECE_LEVEL or abs(float(a @ axis)) < np.cos(np.radians(PIECE_TURN)):
+            continue
+        xy = pts[labels == label, :2] - centre
+        if np.abs(xy @ normal).max() > PIECE_ACROSS:
+            continue
+        s = xy @ axis
+        if max(float(s.min()) - hi, lo - float(s.max())) <= PIECE_GAP:  # past an end, or beside the object on its line
+            joined.append(label)
+    return joined
+
+
 def _foam_top(z: np.ndarray) -> float:
     """The lowest dense level of the object: the foam block's top face."""
     bins = np.arange(0.0, z.max() + LEVEL_BIN, LEVEL_BIN)
@@ -562,6 +592,7 @@ def estimate(frames: list[Frame], look: Look | None = None) -> Perceived | Perce
     n, labels = _clusters(pts)
     best, best_top, highest = -1, -np.inf, 0.0
     sizes = np.bincount(labels, minlength=n)
+    narrow: dict[int, tuple[np.ndarray, np.ndarray, float]] = {}  # label: (top band's centre, its axis, its top)
     for label in np.flatnonzero(sizes >= MIN_POINTS):  # the noise's many small clusters never scanned
         member = labels == label
         z = pts[member, 2]
@@ -572,11 +603,13 @@ def estimate(frames: list[Frame], look: Look | None = None) -> Perceived | Perce
         band = pts[member][z > top - 0.005, :2]
         if len(band) < 3 or top < MIN_TOP_Z:
             continue
-        centred = band - _colmean(band)
-        minor = np.linalg.svd(centred, full_matrices=False)[2][1]
+        centre = _colmean(band)
+        centred = band - centre
+        major, minor = np.linalg.svd(centred, full_matrices=False)[2]
         across = centred @ minor
         if float(_pct(across, 99) - _pct(across, 1)) > MAX_TOP_WIDTH:
             continue
+        narrow[int(label)] = (centre, major, top)
         if member.sum() > best_top:  # the largest such object (the knife and its foam)
             best, best_top = label, member.sum()
     if best < 0:
@@ -584,6 +617,10 @@ def estimate(frames: list[Frame], look: Look | None = None) -> Perceived | Perce
                                  f"({n} objects, highest {highest * 1000:.0f} mm, none with a top narrow enough)",
                                  diag)
     member = labels == best
+    joined = _pieces_on_its_line(pts, labels, best, narrow)
+    if joined:
+        member |= np.isin(labels, joined)
+        diag["pieces_joined"] = len(joined)
     obj, obj_sigma, obj_cam = pts[member], sigma[member], cam[member]
     diag["object_points"] = int(len(obj))
 
