@@ -190,12 +190,17 @@ def test_driver_killed_then_a_worker_killed_and_a_node_removed_lose_and_double_n
     head = cluster.head_node
     other = next(n for n in cluster.list_all_nodes() if n is not head)
     raylet = other.all_processes["raylet"][0].process.pid
+    head_raylet = head.all_processes["raylet"][0].process.pid
     seen: dict[str, object] = {}
 
     def chaos() -> None:
-        if not _wait(lambda: bool(_job_pids()), 120):
+        # Both nodes at work; the head's worker killed, then the other node removed while its
+        # job still runs. (Killing whichever worker came first raced the run's end: a trial takes
+        # about a second, and when the victim was the other node's, its slots could all finish
+        # on the head before the other node took another job.)
+        if not _wait(lambda: bool(_job_pids(head_raylet)) and bool(_job_pids(raylet)), 120):
             return
-        victim = _job_pids()[0]
+        victim = _job_pids(head_raylet)[0]
         os.kill(victim, signal.SIGKILL)
         seen["killed"] = victim
         seen["stored_at_kill"] = count_candidates(db)
