@@ -185,6 +185,13 @@ def test_driver_killed_then_a_worker_killed_and_a_node_removed_lose_and_double_n
     kept = count_candidates(db)
     assert 1 <= kept < N_SLOTS, kept
     assert _wait(lambda: not _job_pids(), 60), "the killed driver's tasks still run"  # Ray ends them
+    # ... and gives their CPUs back: a rerun scheduled while the killed job's lease on the other
+    # node stood queued every task on the head, and the other node never took a job.
+    from kbgrasp import ray_backend
+
+    ray_backend.connect(cluster.address)
+    ray = ray_backend.import_ray()
+    assert _wait(lambda: ray.available_resources().get("CPU", 0) >= 2, 60), ray.available_resources()
 
     # 2. the rerun, with a worker killed mid-trial and then the second node removed mid-run
     head = cluster.head_node
