@@ -202,9 +202,7 @@ def test_driver_killed_then_a_worker_killed_and_a_node_removed_lose_and_double_n
 
     def chaos() -> None:
         # Both nodes at work; the head's worker killed, then the other node removed while its
-        # job still runs. (Killing whichever worker came first raced the run's end: a trial takes
-        # about a second, and when the victim was the other node's, its slots could all finish
-        # on the head before the other node took another job.)
+        # job still runs (a trial takes about a second: the removal always meets a running job).
         if not _wait(lambda: bool(_job_pids(head_raylet)) and bool(_job_pids(raylet)), 120):
             return
         victim = _job_pids(head_raylet)[0]
