@@ -143,7 +143,9 @@ def cost(write: bool = False) -> int:
     seeing, trial = float(np.mean(seeing_times)), float(np.mean(trial_times))
     lines = [f"bare arm {bare:.0f} steps/s in this run (LP_NUM_THREADS={os.environ.get('LP_NUM_THREADS')})",
              f"mean trial wall time {trial:.3f} s ({trial * bare:.3g} bare-arm steps), {len(trial_times)} trials",
-             f"mean render + estimate {seeing:.3f} s ({seeing * bare:.3g} bare-arm steps), {len(seeing_times)} scenes",
+             f"mean render + estimate {seeing:.3f} s ({seeing * bare:.3g} bare-arm steps), {len(seeing_times)} scenes "
+             f"(median {np.median(seeing_times):.3f} s, slowest {max(seeing_times):.3f} s: a once-per-process cost "
+             "inside a scene shows here)",
              f"ratio render+estimate / trial = {seeing / trial:.3f} (target <= 0.15)"]
     print("\n".join(lines))
     if write:
