@@ -144,8 +144,8 @@ class CameraRig:
         self._planes: list[tuple[int, np.ndarray, np.ndarray, bool]] = []
         for mount in mounts:  # every camera's ray tables once per process, with the context (~50 ms a camera)
             ray_heights(mount)
-            if not mount.on_demand:
-                coarse_rays(mount)
+        for mount in self.standing:  # and the finding pass's
+            coarse_rays(mount)
 
     def rebind(self, model: mujoco.MjModel) -> bool:
         """Draw ``model`` from now on with this rig's GL resources, if it has the same kinds
