@@ -105,7 +105,12 @@ def kbgrasp_probe() -> dict[str, str]:
 @functools.cache
 def _remote() -> tuple[Any, Any]:
     ray = import_ray()
-    job = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False)(kbgrasp_job)
+    # SPREAD: round robin over the nodes with a free CPU, else over every node that has one.
+    # Ray's default packs the node a task is sent from while its view of the others says they
+    # are busy, and that view lags: a rerun just after a killed driver queued every job on
+    # the head while the other node stood idle (tests/test_ray_backend.py, docs/scaling.md).
+    job = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False,
+                     scheduling_strategy="SPREAD")(kbgrasp_job)
     probe = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False)(kbgrasp_probe)
     return job, probe
 

@@ -192,6 +192,10 @@ def test_driver_killed_then_a_worker_killed_and_a_node_removed_lose_and_double_n
     ray_backend.connect(cluster.address)
     ray = ray_backend.import_ray()
     assert _wait(lambda: ray.available_resources().get("CPU", 0) >= 2, 60), ray.available_resources()
+    # Each node then starts a worker for this process's job, as connect() did at the module's
+    # start: by now neither node keeps one (none idle, seen here), and a rerun whose workers
+    # start cold, one node's before the other's, could end before the other took a job.
+    assert len(ray_backend.check_nodes(ray, cluster.address)) == 2
 
     # 2. the rerun, with a worker killed mid-trial and then the second node removed mid-run
     head = cluster.head_node
@@ -199,11 +203,18 @@ def test_driver_killed_then_a_worker_killed_and_a_node_removed_lose_and_double_n
     raylet = other.all_processes["raylet"][0].process.pid
     head_raylet = head.all_processes["raylet"][0].process.pid
     seen: dict[str, object] = {}
+    busy: list[tuple[float, int, int]] = []  # (s, jobs on the head, jobs on the other) as it changed
+
+    def both_at_work() -> bool:
+        now = (len(_job_pids(head_raylet)), len(_job_pids(raylet)))
+        if not busy or busy[-1][1:] != now:
+            busy.append((round(time.monotonic() - start, 2), *now))
+        return all(now)
 
     def chaos() -> None:
         # Both nodes at work; the head's worker killed, then the other node removed while its
         # job still runs (a trial takes about a second: the removal always meets a running job).
-        if not _wait(lambda: bool(_job_pids(head_raylet)) and bool(_job_pids(raylet)), 120):
+        if not _wait(both_at_work, 120):
             return
         victim = _job_pids(head_raylet)[0]
         os.kill(victim, signal.SIGKILL)
@@ -215,6 +226,7 @@ def test_driver_killed_then_a_worker_killed_and_a_node_removed_lose_and_double_n
             cluster.remove_node(other, allow_graceful=False)
             seen["removed"] = True
 
+    start = time.monotonic()
     thread = threading.Thread(target=chaos, daemon=True)
     thread.start()
     try:
@@ -223,7 +235,7 @@ def test_driver_killed_then_a_worker_killed_and_a_node_removed_lose_and_double_n
         thread.join(60)
         if "removed" in seen:
             cluster.add_node(num_cpus=1, object_store_memory=80 * MB)  # the module's cluster whole again
-    assert seen.get("killed") and seen.get("removed") and seen.get("node_busy"), seen
+    assert seen.get("killed") and seen.get("removed") and seen.get("node_busy"), (seen, busy)
     assert seen["stored_at_removal"] < N_SLOTS, seen  # the node went while slots were still to run
     run = json.loads((tmp_path / "run.json").read_text())["run"]
     assert run["slots_run"] == N_SLOTS - kept and run["slots_skipped"] == kept  # each slot stored once
