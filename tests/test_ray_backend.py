@@ -204,9 +204,11 @@ def test_driver_killed_then_a_worker_killed_and_a_node_removed_lose_and_double_n
     head_raylet = head.all_processes["raylet"][0].process.pid
     seen: dict[str, object] = {}
     busy: list[tuple[float, int, int]] = []  # (s, jobs on the head, jobs on the other) as it changed
+    on_head: list[int] = []  # the head's job pids at the last look
 
     def both_at_work() -> bool:
-        now = (len(_job_pids(head_raylet)), len(_job_pids(raylet)))
+        on_head[:] = _job_pids(head_raylet)
+        now = (len(on_head), len(_job_pids(raylet)))
         if not busy or busy[-1][1:] != now:
             busy.append((round(time.monotonic() - start, 2), *now))
         return all(now)
@@ -216,7 +218,7 @@ def test_driver_killed_then_a_worker_killed_and_a_node_removed_lose_and_double_n
         # job still runs (a trial takes about a second: the removal always meets a running job).
         if not _wait(both_at_work, 120):
             return
-        victim = _job_pids(head_raylet)[0]
+        victim = on_head[0]  # from the look that saw both at work (a second could find none)
         os.kill(victim, signal.SIGKILL)
         seen["killed"] = victim
         seen["stored_at_kill"] = count_candidates(db)
